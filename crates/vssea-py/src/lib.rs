@@ -4,6 +4,7 @@
 //! of scalars and shapes happens in the Python layer (`python/vssea/_arrays.py`).
 
 mod control;
+mod device;
 mod sim;
 
 use numpy::{PyArray1, PyReadonlyArray1};
@@ -641,5 +642,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(validity_reasons, m)?)?;
     sim::register(m)?;
     control::register(m)?;
+    device::register(m)?;
     Ok(())
 }

@@ -1,0 +1,264 @@
+"""The device wire protocol (version 1) from Python, for tools: frames in and out as plain objects.
+
+The Rust core (``vssea_core::protocol``) is the one implementation; :func:`encode` and :func:`decode`
+call it, so a frame made here is byte for byte what the runner and the emulator send. The layout,
+the sequencing rules, the watchdog and the timing are in ``docs/protocol.md``.
+
+Units: currents in wire amperes (A; the calibration's ``current_scale`` maps them to motor A),
+timestamps in µs on the sender's monotonic clock, encoder counts after x4 quadrature decoding.
+
+Example::
+
+    from vssea import protocol
+    data = protocol.encode(protocol.CommandFrame(seq=1, currents=(0.5, 0.0), enable=True))
+    protocol.decode(data)          # CommandFrame(seq=1, timestamp_us=0, currents=(0.5, 0.0), enable=True)
+
+:class:`Link` is a small pure-Python UDP client of a device (or of ``vssea emulate``): enough to
+query its status, send set-points or clear a latched watchdog by hand.
+"""
+
+from __future__ import annotations
+
+import socket
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from . import _core
+from ._core import ProtocolError
+
+__all__ = [
+    "COMMAND_FLAG_BITS",
+    "CURRENT_BOUND",
+    "DEFAULT_WATCHDOG_US",
+    "DEVICE_STATUS_BITS",
+    "FRAME_TYPES",
+    "MAX_FRAME_LEN",
+    "VERSION",
+    "CommandFrame",
+    "Link",
+    "ProtocolError",
+    "SensorFrame",
+    "WatchdogReset",
+    "decode",
+    "encode",
+    "status_names",
+]
+
+#: Protocol version spoken here.
+VERSION: int = _core.PROTOCOL_VERSION
+#: ``(name, type code, frame bytes)`` of every message type.
+FRAME_TYPES: tuple[tuple[str, int, int], ...] = tuple(tuple(t) for t in _core.FRAME_TYPES)
+#: ``(name, bit)`` of the device status bits of a sensor frame.
+DEVICE_STATUS_BITS: tuple[tuple[str, int], ...] = tuple(tuple(b) for b in _core.DEVICE_STATUS_BITS)
+#: ``(name, bit)`` of the command flags.
+COMMAND_FLAG_BITS: tuple[tuple[str, int], ...] = tuple(tuple(b) for b in _core.COMMAND_FLAG_BITS)
+#: Largest magnitude of a current on the wire, A (a sanity bound of the format, not a driver limit).
+CURRENT_BOUND: float = _core.CURRENT_BOUND
+#: Default device watchdog timeout, µs.
+DEFAULT_WATCHDOG_US: int = _core.DEFAULT_WATCHDOG_US
+#: Longest frame, bytes (a sensor frame).
+MAX_FRAME_LEN: int = _core.MAX_FRAME_LEN
+
+_ENABLE = dict(COMMAND_FLAG_BITS)["enable"]
+
+
+def status_names(bits: int) -> tuple[str, ...]:
+    """The names of the device status bits set in ``bits``."""
+    return tuple(name for name, bit in DEVICE_STATUS_BITS if bits & bit)
+
+
+@dataclass(frozen=True)
+class SensorFrame:
+    """One sensor sample, device -> host (type 1)."""
+
+    seq: int
+    """Device sequence number (u32, +1 per frame sent)."""
+    counts: tuple[int, int, int]
+    """Encoder counts ``(motor 1 shaft, link, motor 2 shaft)`` after x4 decoding (i64)."""
+    currents: tuple[float, float] = (0.0, 0.0)
+    """Measured currents ``(motor 1, motor 2)``, wire A (f32 on the wire)."""
+    command_seq: int = 0
+    """Sequence number of the last command the device applied (0: none yet)."""
+    status: int = 0
+    """Device status bits (:data:`DEVICE_STATUS_BITS`)."""
+    timestamp_us: int = 0
+    """Device clock, µs."""
+
+    @property
+    def status_names(self) -> tuple[str, ...]:
+        """The names of the status bits set."""
+        return status_names(self.status)
+
+
+@dataclass(frozen=True)
+class CommandFrame:
+    """Current set-points for the next device tick, host -> device (type 2)."""
+
+    seq: int
+    """Host sequence number (u32; the device drops frames not newer than the last it took)."""
+    currents: tuple[float, float] = (0.0, 0.0)
+    """Set-points ``(motor 1, motor 2)``, wire A, finite, within +-:data:`CURRENT_BOUND`."""
+    enable: bool = False
+    """Enable the drivers and apply the set-points (False: zero current, drivers off)."""
+    timestamp_us: int = 0
+    """Host clock, µs."""
+
+
+@dataclass(frozen=True)
+class WatchdogReset:
+    """Clear a latched device watchdog trip, host -> device (type 3, no payload)."""
+
+    seq: int
+    timestamp_us: int = 0
+
+
+Frame = SensorFrame | CommandFrame | WatchdogReset
+
+
+def _to_dict(frame) -> dict:
+    if isinstance(frame, Mapping):
+        return dict(frame)
+    if isinstance(frame, SensorFrame):
+        return {
+            "type": "sensors",
+            "seq": frame.seq,
+            "timestamp_us": frame.timestamp_us,
+            "counts": list(frame.counts),
+            "currents": list(frame.currents),
+            "command_seq": frame.command_seq,
+            "status": frame.status,
+        }
+    if isinstance(frame, CommandFrame):
+        return {
+            "type": "command",
+            "seq": frame.seq,
+            "timestamp_us": frame.timestamp_us,
+            "currents": list(frame.currents),
+            "flags": _ENABLE if frame.enable else 0,
+        }
+    if isinstance(frame, WatchdogReset):
+        return {"type": "watchdog_reset", "seq": frame.seq, "timestamp_us": frame.timestamp_us}
+    raise TypeError(f"expected a SensorFrame, CommandFrame, WatchdogReset or dict, got {type(frame).__name__}")
+
+
+def encode(frame: Frame | Mapping) -> bytes:
+    """The wire bytes of ``frame`` (a frame object, or the dict form of :func:`decode_dict`).
+
+    Raises :class:`ProtocolError` naming the field (a non-finite or out-of-range current, a
+    sequence number outside u32, reserved bits).
+    """
+    return _core.encode_frame(_to_dict(frame))
+
+
+def decode_dict(data: bytes) -> dict:
+    """One datagram -> the frame as a plain dict (``type``, ``seq``, ``timestamp_us``, payload fields)."""
+    return _core.decode_frame(bytes(data))
+
+
+def decode(data: bytes) -> Frame:
+    """One datagram (exactly one frame) -> a frame object.
+
+    Raises :class:`ProtocolError` with the reason (bad magic, version, truncated, trailing bytes,
+    bad CRC, unknown type, payload length, values), checked in that order.
+    """
+    d = decode_dict(data)
+    kind = d["type"]
+    if kind == "sensors":
+        return SensorFrame(
+            seq=d["seq"],
+            timestamp_us=d["timestamp_us"],
+            counts=tuple(d["counts"]),
+            currents=tuple(d["currents"]),
+            command_seq=d["command_seq"],
+            status=d["status"],
+        )
+    if kind == "command":
+        return CommandFrame(
+            seq=d["seq"], timestamp_us=d["timestamp_us"], currents=tuple(d["currents"]), enable=bool(d["flags"] & _ENABLE)
+        )
+    return WatchdogReset(seq=d["seq"], timestamp_us=d["timestamp_us"])
+
+
+def parse_address(address: str, default_port: int = 5005) -> tuple[str, int]:
+    """``"host:port"`` (or ``"host"``) -> ``(host, port)``; raises :class:`ProtocolError` on a bad port."""
+    host, sep, port = address.rpartition(":")
+    if not sep:
+        return address, default_port
+    try:
+        p = int(port)
+    except ValueError:
+        raise ProtocolError(f"address {address!r}: port {port!r} is not a number") from None
+    if not 0 <= p <= 65535:
+        raise ProtocolError(f"address {address!r}: port {p} is outside [0, 65535]")
+    return host.strip("[]"), p
+
+
+class Link:
+    """A pure-Python UDP client of a device: send frames, receive sensor frames.
+
+    It keeps its own sequence counter (starting at 1). The device answers the sender of its last
+    valid frame, so a fresh :class:`Link` takes over the device from the previous host. Sending a
+    disabling command (:meth:`query`) is how to read the status without enabling anything; a
+    latched watchdog trip stays latched until :meth:`reset_watchdog`.
+    """
+
+    def __init__(self, address: str) -> None:
+        self.address = parse_address(address)
+        self._sock = socket.socket(socket.AF_INET6 if ":" in self.address[0] else socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.connect(self.address)
+        self.seq = 1
+        self._t0 = time.monotonic_ns()
+
+    def close(self) -> None:
+        """Close the socket."""
+        self._sock.close()
+
+    def __enter__(self) -> Link:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _now_us(self) -> int:
+        return (time.monotonic_ns() - self._t0) // 1000
+
+    def _next(self) -> int:
+        s, self.seq = self.seq, (self.seq + 1) % (1 << 32)
+        return s
+
+    def send(self, frame: Frame | Mapping) -> None:
+        """Send one frame as given (its own ``seq``)."""
+        self._sock.send(encode(frame))
+
+    def command(self, currents: tuple[float, float] = (0.0, 0.0), enable: bool = False) -> None:
+        """Send set-points (wire A) with the next sequence number."""
+        self.send(CommandFrame(seq=self._next(), currents=tuple(currents), enable=enable, timestamp_us=self._now_us()))
+
+    def reset_watchdog(self) -> None:
+        """Ask the device to clear a latched watchdog trip."""
+        self.send(WatchdogReset(seq=self._next(), timestamp_us=self._now_us()))
+
+    def receive(self, timeout: float = 0.1) -> SensorFrame | None:
+        """The next valid sensor frame within ``timeout`` s (None if none came); bad datagrams are skipped."""
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            self._sock.settimeout(left)
+            try:
+                data = self._sock.recv(2048)
+            except (TimeoutError, ConnectionRefusedError):
+                continue
+            try:
+                f = decode(data)
+            except ProtocolError:
+                continue
+            if isinstance(f, SensorFrame):
+                return f
+
+    def query(self, timeout: float = 0.5) -> SensorFrame | None:
+        """Announce this host with a disabling zero-current command and return the next sensor frame."""
+        self.command((0.0, 0.0), enable=False)
+        return self.receive(timeout)
