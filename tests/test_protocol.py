@@ -1,6 +1,7 @@
 """The wire protocol from Python: frames round-trip, the layout is the documented one (checked here
 independently with struct and zlib), and every bad frame raises ProtocolError with the reason."""
 
+import pathlib
 import struct
 import zlib
 
@@ -106,3 +107,34 @@ def test_encode_refuses_bad_values_by_name():
         P.encode({"type": "sensors", "seq": 1, "currents": [0, 0]})
     with pytest.raises(TypeError):
         P.encode(42)
+
+
+# The frames of docs/protocol.md's "Example frames", regenerated with `python tests/test_protocol.py`.
+DOC_FRAMES = [
+    P.SensorFrame(
+        seq=1000, timestamp_us=1_000_250, counts=(15708, 2500, -40000), currents=(0.75, -0.125), command_seq=999, status=1
+    ),
+    P.CommandFrame(seq=1000, timestamp_us=1_000_410, currents=(0.75, -0.125), enable=True),
+    P.WatchdogReset(seq=1001, timestamp_us=1_000_900),
+]
+DOCS = pathlib.Path(__file__).resolve().parent.parent / "docs" / "protocol.md"
+
+
+def _doc_dumps() -> str:
+    parts = []
+    for f in DOC_FRAMES:
+        parts.append(f"`{f!r}`:\n\n```text\n{P.hexdump(P.encode(f))}\n```\n")
+    return "\n".join(parts)
+
+
+def test_docs_dump_is_what_the_code_sends():
+    text = DOCS.read_text()
+    inner = text.split("<!-- dumps: begin -->\n", 1)[1].split("<!-- dumps: end -->", 1)[0]
+    assert inner == _doc_dumps(), "docs/protocol.md dumps are stale: run python tests/test_protocol.py"
+
+
+if __name__ == "__main__":
+    text = DOCS.read_text()
+    head, rest = text.split("<!-- dumps: begin -->\n", 1)
+    tail = rest.split("<!-- dumps: end -->", 1)[1]
+    DOCS.write_text(head + "<!-- dumps: begin -->\n" + _doc_dumps() + "<!-- dumps: end -->" + tail)

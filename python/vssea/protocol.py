@@ -42,6 +42,9 @@ __all__ = [
     "WatchdogReset",
     "decode",
     "encode",
+    "hexdump",
+    "parse_address",
+    "decode_dict",
     "status_names",
 ]
 
@@ -262,3 +265,8 @@ class Link:
         """Announce this host with a disabling zero-current command and return the next sensor frame."""
         self.command((0.0, 0.0), enable=False)
         return self.receive(timeout)
+
+
+def hexdump(data: bytes) -> str:
+    """``data`` as lines of 16 bytes, each ``OFFSET  b0 b1 ...`` (hex), as in ``docs/protocol.md``."""
+    return "\n".join(f"{i:04x}  " + " ".join(f"{x:02x}" for x in data[i : i + 16]) for i in range(0, len(data), 16))
