@@ -8,11 +8,20 @@
 //! Timing: `read()` samples at the current tick `k` (`t = k dt`); `write()` applies the
 //! commands over `[t_k, t_k+1]` (for the simulation: integrates the plant one tick) and
 //! advances to tick `k + 1`.
+//!
+//! [`Backend`] is the richer interface the real-time runner and the calibration drive: a
+//! reading comes with the device status and whether it is a new sample, writes carry the
+//! enable flag, both can fail with a [`BackendError`], and [`Backend::safe_stop`] zeroes the
+//! currents. It is implemented for [`SimulatedHardware`], for the UDP device
+//! (`udp::UdpHardware`) and, through [`HardwareBackend`], for any plain [`Hardware`]. A user
+//! driver (the Python bindings wrap one) implements it directly.
 
 use crate::control::Commands;
 use crate::dynamics::{Plant, StepReport};
 use crate::profile::Profile;
+use crate::protocol::DeviceStatus;
 use crate::sensors::{SensorModel, Sensors};
+use core::fmt;
 
 /// An actuator the loop can drive.
 pub trait Hardware {
@@ -31,6 +40,9 @@ pub struct SimulatedHardware<'a> {
     load: Profile<'a>,
     last: StepReport,
     last_load: f64,
+    encoder_offset: [i64; 3],
+    enabled: bool,
+    stopped: bool,
 }
 
 impl<'a> SimulatedHardware<'a> {
@@ -42,7 +54,20 @@ impl<'a> SimulatedHardware<'a> {
             load,
             last: StepReport::default(),
             last_load: 0.0,
+            encoder_offset: [0; 3],
+            enabled: false,
+            stopped: false,
         }
+    }
+
+    /// Raw counts read at zero angle `[motor 1, link, motor 2]`: an incremental encoder counts
+    /// from where it was powered up, so a real device needs its zero offsets calibrated. The
+    /// offset is added to [`Sensors::counts`] only (what crosses the wire, and what the
+    /// calibration reads); the angle fields stay the model's, as a calibrated decoder gives.
+    /// Default zero.
+    pub fn with_encoder_offset(mut self, offset: [i64; 3]) -> Self {
+        self.encoder_offset = offset;
+        self
     }
 
     /// The simulated plant (for recording the truth; a controller must not look).
@@ -75,8 +100,13 @@ impl<'a> SimulatedHardware<'a> {
 impl Hardware for SimulatedHardware<'_> {
     #[inline]
     fn read(&mut self) -> Sensors {
-        self.sensors
-            .sample(self.plant.tick(), self.plant.state(), self.last.currents)
+        let mut s = self
+            .sensors
+            .sample(self.plant.tick(), self.plant.state(), self.last.currents);
+        for (c, o) in s.counts.iter_mut().zip(self.encoder_offset) {
+            *c = c.wrapping_add(o);
+        }
+        s
     }
 
     #[inline]
@@ -84,5 +114,161 @@ impl Hardware for SimulatedHardware<'_> {
         let load = self.load_now();
         self.last_load = load;
         self.last = self.plant.step([commands.i_m1, commands.i_m2], load);
+    }
+}
+
+/// One reading from a [`Backend`].
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Reading {
+    /// The sensors, in loop units (the raw counts are in `sensors.counts`).
+    pub sensors: Sensors,
+    /// The device status ([`DeviceStatus`] bits).
+    pub status: DeviceStatus,
+    /// Whether this is a new sample. `false`: none arrived in time, `sensors` repeat the last
+    /// one (the runner then sends nothing and the safety monitor counts a stale reading).
+    pub fresh: bool,
+}
+
+/// Why a backend could not read or write.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackendError {
+    /// A socket or OS error (`os_error`: the raw OS error code, -1 if unknown).
+    Link {
+        /// Raw OS error code, -1 if none.
+        os_error: i32,
+    },
+    /// A user driver failed; `code` is the driver's own (the Python bindings keep the
+    /// exception and report it).
+    Driver {
+        /// Driver-defined code.
+        code: i32,
+    },
+    /// The backend is not ready: `what` says what is missing.
+    NotReady {
+        /// What is missing, in plain words.
+        what: &'static str,
+    },
+}
+
+impl fmt::Display for BackendError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            BackendError::Link { os_error } => {
+                write!(f, "the link to the device failed (OS error {os_error})")
+            }
+            BackendError::Driver { code } => write!(f, "the hardware driver failed (code {code})"),
+            BackendError::NotReady { what } => write!(f, "the backend is not ready: {what}"),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for BackendError {}
+
+/// What the real-time runner and the calibration drive: `read -> update -> write` with the
+/// device status, the enable flag, errors and a safe stop. Object safe. Its methods are named
+/// apart from [`Hardware`]'s (`sample`, `apply`) so that both traits can be in scope.
+pub trait Backend {
+    /// Called once before the clock starts (the UDP device waits for the device's first
+    /// frame, so that the host's deadlines fall just after the device's sends). Default: ready.
+    fn prepare(&mut self) -> Result<(), BackendError> {
+        Ok(())
+    }
+
+    /// Sample every sensor for control tick `tick` (once per executed tick; ticks increase,
+    /// gaps are deadlines the runner skipped).
+    fn sample(&mut self, tick: u64) -> Result<Reading, BackendError>;
+
+    /// Apply the current set-points (A) with the drivers enabled (`enable`), or zero current
+    /// with the drivers disabled (`!enable`; the set-points are then ignored).
+    fn apply(&mut self, commands: &Commands, enable: bool) -> Result<(), BackendError>;
+
+    /// Safe stop: zero current, drivers disabled, from now on. Best effort: never fails, may
+    /// be called more than once.
+    fn safe_stop(&mut self);
+}
+
+impl Backend for SimulatedHardware<'_> {
+    /// The simulated actuator in virtual time: each `write` advances the plant one `dt`, so
+    /// a tick the runner skips does not advance it (the reading is always fresh).
+    fn sample(&mut self, _tick: u64) -> Result<Reading, BackendError> {
+        let status = DeviceStatus::NONE.with(DeviceStatus::ENABLED, self.enabled);
+        Ok(Reading {
+            sensors: Hardware::read(self),
+            status,
+            fresh: true,
+        })
+    }
+
+    fn apply(&mut self, commands: &Commands, enable: bool) -> Result<(), BackendError> {
+        self.enabled = enable;
+        self.stopped = false;
+        let c = if enable {
+            *commands
+        } else {
+            Commands::default()
+        };
+        Hardware::write(self, &c);
+        Ok(())
+    }
+
+    /// Disables the drivers; the plant is not stepped (the zero current acts over the next
+    /// tick, if any is run).
+    fn safe_stop(&mut self) {
+        self.enabled = false;
+        self.stopped = true;
+    }
+}
+
+impl SimulatedHardware<'_> {
+    /// Whether the last [`Backend`] call was a safe stop (and no `apply` followed).
+    pub fn is_stopped(&self) -> bool {
+        self.stopped
+    }
+}
+
+/// Any plain [`Hardware`] as a [`Backend`]: readings are always fresh, the status is
+/// [`DeviceStatus::ENABLED`] after an enabling `apply`, a disabling one sends zero current,
+/// and [`safe_stop`](Backend::safe_stop) writes zero current.
+#[derive(Clone, Debug)]
+pub struct HardwareBackend<H> {
+    /// The wrapped hardware.
+    pub hardware: H,
+    enabled: bool,
+}
+
+impl<H: Hardware> HardwareBackend<H> {
+    /// Wrap `hardware` (disabled).
+    pub fn new(hardware: H) -> Self {
+        HardwareBackend {
+            hardware,
+            enabled: false,
+        }
+    }
+}
+
+impl<H: Hardware> Backend for HardwareBackend<H> {
+    fn sample(&mut self, _tick: u64) -> Result<Reading, BackendError> {
+        Ok(Reading {
+            sensors: self.hardware.read(),
+            status: DeviceStatus::NONE.with(DeviceStatus::ENABLED, self.enabled),
+            fresh: true,
+        })
+    }
+
+    fn apply(&mut self, commands: &Commands, enable: bool) -> Result<(), BackendError> {
+        self.enabled = enable;
+        let c = if enable {
+            *commands
+        } else {
+            Commands::default()
+        };
+        self.hardware.write(&c);
+        Ok(())
+    }
+
+    fn safe_stop(&mut self) {
+        self.enabled = false;
+        self.hardware.write(&Commands::default());
     }
 }

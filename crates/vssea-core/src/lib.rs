@@ -33,6 +33,9 @@ pub mod map;
 pub mod map_io;
 pub mod profile;
 pub mod protocol;
+#[cfg(feature = "std")]
+pub mod runner;
+pub mod safety;
 pub mod sensors;
 pub mod sim;
 #[cfg(feature = "std")]

@@ -1,0 +1,453 @@
+//! Contract: the real-time runner runs the very loop of `sim::run_into`, accounts for every
+//! tick, and stops safely on every exit.
+//!
+//! - Free run against the in-process simulated actuator reproduces `sim::run_into` bit for
+//!   bit on every shared channel (sensors, references, controller terms, currents, faults),
+//!   with and without a torque map.
+//! - Real-time pacing gives the same bits on every executed tick before the first skipped
+//!   deadline, and `rows == executed + missed` whatever the machine's load.
+//! - The overrun policy: a tick that overruns by whole periods makes the runner skip those
+//!   deadlines (logged, counted, not caught up); consecutive overruns raise the `overruns`
+//!   fault. These tests inject delays of whole periods, so a loaded machine can only add
+//!   lateness: they assert lower bounds and accounting, never a timing figure.
+//! - Stop flag, safety fault, backend error, observer stop and a panic all end in a safe stop
+//!   with the log kept.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+use vssea_core::control::{Commands, Mode, Motor2Mode};
+use vssea_core::dynamics::{SpringModel, Wall, WallSide};
+use vssea_core::hardware::{Backend, BackendError, Reading, SimulatedHardware};
+use vssea_core::map::{BuildOptions, TorqueMap};
+use vssea_core::profile::Profile;
+use vssea_core::runner::{
+    channel_index, run, simulated_backend, Pacing, RunOptions, StopReason, RUN_CHANNELS,
+};
+use vssea_core::safety::{SafetyFault, SafetyLimits};
+use vssea_core::sensors::SensorOptions;
+use vssea_core::sim::{self, Scenario};
+use vssea_core::ActuatorConfig;
+
+/// Channels both logs have, with the same meaning.
+const SHARED: &[&str] = &[
+    "t",
+    "meas_q_g",
+    "meas_q_l",
+    "meas_q_m2",
+    "meas_deflection",
+    "est_w_g",
+    "est_w_l",
+    "est_w_m2",
+    "est_deflection_rate",
+    "meas_i_m1",
+    "meas_i_m2",
+    "ref",
+    "ref_rate",
+    "ref_stiffness",
+    "ref_x_r",
+    "error",
+    "tau_m",
+    "tau_m2",
+    "i_m1_cmd",
+    "i_m2_cmd",
+];
+
+/// The golden-hash scenario: noise, both PIDs, a stiffness ramp, a load.
+fn busy_scenario(cfg: &ActuatorConfig, duration: f64) -> Scenario<'static> {
+    let mut sc = Scenario::new(cfg, Mode::LinkPosition, duration);
+    sc.reference = Profile::OneMinusCos {
+        offset: 0.0,
+        amplitude: 0.3,
+        frequency: 1.0,
+        start: 0.05,
+        cycles: f64::INFINITY,
+    };
+    sc.stiffness = Profile::Ramp {
+        start: 0.0,
+        end: 0.4,
+        from: 985.0,
+        to: 400.0,
+    };
+    sc.load = Profile::Sine {
+        offset: 1.0,
+        amplitude: 2.0,
+        frequency: 3.0,
+        phase: 0.5,
+        start: 0.1,
+        cycles: f64::INFINITY,
+    };
+    sc.sensors = SensorOptions {
+        angle_noise: 0.4,
+        current_noise: 0.02,
+        seed: 42,
+        ..SensorOptions::default()
+    };
+    sc.plant.spring = SpringModel::SmallDeflection;
+    sc
+}
+
+fn free_run() -> RunOptions {
+    RunOptions {
+        pacing: Pacing::FreeRun,
+        ..RunOptions::default()
+    }
+}
+
+fn never_stop() -> AtomicBool {
+    AtomicBool::new(false)
+}
+
+/// Compare every shared channel bit for bit over rows `0..rows` where `keep(row)`.
+fn assert_same_bits(
+    sim: &sim::Recording,
+    log: &vssea_core::runner::RunLog,
+    keep: impl Fn(usize) -> bool,
+) -> usize {
+    let mut compared = 0;
+    for name in SHARED {
+        let a = sim.channel(name).unwrap();
+        let b = log.channel(name).unwrap();
+        for k in (0..log.summary.rows).filter(|&k| keep(k)) {
+            assert_eq!(
+                a[k].to_bits(),
+                b[k].to_bits(),
+                "{name} at tick {k}: sim {} runner {}",
+                a[k],
+                b[k]
+            );
+            compared += 1;
+        }
+    }
+    let fa = sim.channel("faults").unwrap();
+    let fb = log.channel("faults").unwrap();
+    for k in (0..log.summary.rows).filter(|&k| keep(k)) {
+        // The runner logs the controller's faults; the simulation adds the plant's.
+        let (a, b) = (fa[k] as u16, fb[k] as u16);
+        assert_eq!(a & b, b, "tick {k}: controller faults {b:#x} not in {a:#x}");
+    }
+    compared
+}
+
+#[test]
+fn free_run_reproduces_the_simulation_bit_for_bit() {
+    let cfg = ActuatorConfig::paper_prototype();
+    let map = TorqueMap::build(
+        &cfg,
+        BuildOptions {
+            nx: 32,
+            nq: 32,
+            q_max: None,
+        },
+    )
+    .unwrap();
+    for with_map in [false, true] {
+        let mut sc = busy_scenario(&cfg, 0.4);
+        if with_map {
+            sc.plant.spring = SpringModel::Map;
+        }
+        let m = with_map.then_some(&map);
+        let sim = sim::run(&cfg, m, &sc).unwrap();
+        let mut hw = simulated_backend(&cfg, m.map(|m| m.view()), &sc).unwrap();
+        let mut seen = 0usize;
+        let log = run(&cfg, &sc, &mut hw, &free_run(), &never_stop(), &mut |row| {
+            assert_eq!(row.tick as usize, seen, "observer sees every row in order");
+            seen += 1;
+            true
+        })
+        .unwrap();
+        let s = log.summary;
+        assert_eq!(s.stop, StopReason::Completed, "{}", s.stop);
+        assert_eq!((s.rows, s.executed, s.missed), (400, 400, 0));
+        assert_eq!(seen, 400);
+        let n = assert_same_bits(&sim, &log, |_| true);
+        assert_eq!(n, SHARED.len() * 400);
+        // The plant ends where the simulation's does (the safe stop does not step it).
+        assert_eq!(hw.plant().state(), &sim.summary.final_state);
+        assert!(hw.is_stopped(), "safe stop on completion");
+        assert!(log.channel("enabled").unwrap().iter().all(|&e| e == 1.0));
+    }
+}
+
+#[test]
+fn other_modes_reproduce_the_simulation() {
+    let cfg = ActuatorConfig::paper_prototype();
+    for (mode, m2) in [
+        (Mode::GearPosition, Motor2Mode::Off),
+        (Mode::Deflection, Motor2Mode::Roller),
+        (Mode::Torque, Motor2Mode::Stiffness),
+    ] {
+        let mut sc = busy_scenario(&cfg, 0.2);
+        sc.controller = vssea_core::control::ControllerConfig::paper(&cfg, mode);
+        sc.controller.motor2_mode = m2;
+        sc.reference = Profile::Step {
+            time: 0.02,
+            before: 0.0,
+            after: if mode == Mode::Torque { 2.0 } else { 0.05 },
+        };
+        if m2 == Motor2Mode::Roller {
+            sc.stiffness = Profile::Constant(0.05);
+        }
+        if mode == Mode::Deflection {
+            // Force control against a wall, as in the paper (a free link would run away).
+            sc.wall = Some(Wall {
+                angle: 0.0,
+                stiffness: 1e4,
+                damping: 20.0,
+                side: WallSide::Above,
+            });
+            sc.load = Profile::Constant(0.0);
+            sc.reference = Profile::Step {
+                time: 0.02,
+                before: 0.0,
+                after: -0.05,
+            };
+        }
+        let sim = sim::run(&cfg, None, &sc).unwrap();
+        let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
+        let log = run(&cfg, &sc, &mut hw, &free_run(), &never_stop(), &mut |_| {
+            true
+        })
+        .unwrap();
+        assert_eq!(log.summary.stop, StopReason::Completed, "{mode:?}");
+        assert_same_bits(&sim, &log, |_| true);
+    }
+}
+
+#[test]
+fn real_time_pacing_gives_the_same_bits_until_a_deadline_is_skipped() {
+    let cfg = ActuatorConfig::paper_prototype();
+    let sc = busy_scenario(&cfg, 0.3);
+    let sim = sim::run(&cfg, None, &sc).unwrap();
+    let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
+    let opts = RunOptions {
+        max_consecutive_overruns: 0,
+        ..RunOptions::default()
+    };
+    let log = run(&cfg, &sc, &mut hw, &opts, &never_stop(), &mut |_| true).unwrap();
+    let s = log.summary;
+    assert_eq!(s.stop, StopReason::Completed);
+    assert_eq!(s.rows, 300);
+    assert_eq!(s.rows, s.executed + s.missed, "{s:?}");
+    let missed = log.channel("missed").unwrap();
+    assert_eq!(missed.iter().filter(|&&m| m == 1.0).count(), s.missed);
+    let first_skip = missed.iter().position(|&m| m == 1.0).unwrap_or(300);
+    assert_same_bits(&sim, &log, |k| k < first_skip);
+    // Every executed row has its timing; every missed row has NaN data.
+    let period = log.channel("period").unwrap();
+    let q = log.channel("meas_q_l").unwrap();
+    for k in 0..300 {
+        if missed[k] == 1.0 {
+            assert!(q[k].is_nan() && period[k].is_nan());
+        } else {
+            assert!(q[k].is_finite());
+            assert!(log.channel("compute").unwrap()[k] >= 0.0);
+            assert!(log.channel("lateness").unwrap()[k] >= 0.0);
+        }
+    }
+    eprintln!("{}", vssea_core::runner::TimingReport::of(&log));
+}
+
+/// A simulated actuator with injected trouble.
+struct Troubled<'a> {
+    hw: SimulatedHardware<'a>,
+    /// `sample()` sleeps this long at these ticks.
+    slow: fn(u64) -> Option<Duration>,
+    /// `sample()` fails from this tick.
+    fail_at: Option<u64>,
+    stops: usize,
+    applied_after_stop: bool,
+}
+
+impl<'a> Troubled<'a> {
+    fn new(hw: SimulatedHardware<'a>) -> Self {
+        Troubled {
+            hw,
+            slow: |_| None,
+            fail_at: None,
+            stops: 0,
+            applied_after_stop: false,
+        }
+    }
+}
+
+impl Backend for Troubled<'_> {
+    fn sample(&mut self, tick: u64) -> Result<Reading, BackendError> {
+        if let Some(d) = (self.slow)(tick) {
+            std::thread::sleep(d);
+        }
+        if self.fail_at.is_some_and(|f| tick >= f) {
+            return Err(BackendError::Driver { code: 7 });
+        }
+        self.hw.sample(tick)
+    }
+    fn apply(&mut self, c: &Commands, enable: bool) -> Result<(), BackendError> {
+        self.applied_after_stop |= self.stops > 0;
+        self.hw.apply(c, enable)
+    }
+    fn safe_stop(&mut self) {
+        self.stops += 1;
+        self.hw.safe_stop();
+    }
+}
+
+#[test]
+fn whole_lost_periods_are_skipped_counted_and_logged() {
+    let cfg = ActuatorConfig::paper_prototype();
+    let sc = busy_scenario(&cfg, 0.1);
+    let mut be = Troubled::new(simulated_backend(&cfg, None, &sc).unwrap());
+    // 3.5 ms inside tick 20: at least deadlines 21 and 22 pass while it runs.
+    be.slow = |k| (k == 20).then_some(Duration::from_micros(3500));
+    let opts = RunOptions {
+        max_consecutive_overruns: 0,
+        ..RunOptions::default()
+    };
+    let log = run(&cfg, &sc, &mut be, &opts, &never_stop(), &mut |_| true).unwrap();
+    let s = log.summary;
+    assert_eq!(s.stop, StopReason::Completed);
+    assert_eq!(s.rows, 100);
+    assert_eq!(s.rows, s.executed + s.missed);
+    assert!(s.missed >= 2, "{s:?}");
+    let row = |k| log.row(k).unwrap();
+    assert_eq!(row(20).overrun, 1.0);
+    assert_eq!((row(21).missed, row(22).missed), (1.0, 1.0));
+    assert!(row(21).meas_q_l.is_nan() && row(21).i_m1_cmd.is_nan());
+    // Never caught up: the tick after the gap starts within its own period.
+    let next = (21..100).find(|&k| row(k).missed == 0.0).unwrap();
+    assert!(row(next).lateness < 1e-3, "{}", row(next).lateness);
+    assert_eq!(row(99).missed_total as usize, s.missed);
+    assert_eq!(be.stops, 1);
+}
+
+#[test]
+fn consecutive_overruns_raise_a_fault_and_stop_safely() {
+    let cfg = ActuatorConfig::paper_prototype();
+    let sc = busy_scenario(&cfg, 0.2);
+    let mut be = Troubled::new(simulated_backend(&cfg, None, &sc).unwrap());
+    be.slow = |k| (k >= 10).then_some(Duration::from_micros(1500));
+    let opts = RunOptions {
+        max_consecutive_overruns: 5,
+        ..RunOptions::default()
+    };
+    let log = run(&cfg, &sc, &mut be, &opts, &never_stop(), &mut |_| true).unwrap();
+    let s = log.summary;
+    let Some(SafetyFault::Overruns { consecutive, limit }) = s.fault else {
+        panic!("{s:?}");
+    };
+    assert_eq!(limit, 5);
+    assert!(consecutive >= 5);
+    assert!(matches!(s.stop, StopReason::Fault(_)));
+    assert!(s.rows < 200 && s.rows == s.executed + s.missed, "{s:?}");
+    assert!(be.stops >= 1 && !be.applied_after_stop);
+}
+
+#[test]
+fn a_safety_fault_sends_zero_and_stops() {
+    let cfg = ActuatorConfig::paper_prototype();
+    let sc = busy_scenario(&cfg, 0.4);
+    let mut limits = SafetyLimits::from_config(&cfg, sc.dt).unwrap();
+    limits.max_link_speed = 0.2;
+    let opts = RunOptions {
+        limits: Some(limits),
+        ..free_run()
+    };
+    let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
+    let log = run(&cfg, &sc, &mut hw, &opts, &never_stop(), &mut |_| true).unwrap();
+    let s = log.summary;
+    let Some(f @ SafetyFault::LinkSpeed { value, limit }) = s.fault else {
+        panic!("{s:?}");
+    };
+    assert!(value.abs() > 0.2 && limit == 0.2);
+    assert!(f.to_string().contains("limits.max_link_speed"), "{f}");
+    let k = s.stop_tick.unwrap() as usize;
+    assert_eq!(s.rows, k + 1, "the faulted tick is the last row");
+    let last = log.row(k).unwrap();
+    assert_eq!(last.safety_fault, f64::from(f.code()));
+    assert_eq!(
+        (last.i_m1_cmd, last.i_m2_cmd, last.enabled),
+        (0.0, 0.0, 0.0)
+    );
+    assert!(log.row(k - 1).unwrap().safety_fault == 0.0);
+    assert!(hw.is_stopped());
+}
+
+#[test]
+fn backend_error_stop_flag_observer_and_panic_all_stop_safely() {
+    let cfg = ActuatorConfig::paper_prototype();
+    let sc = busy_scenario(&cfg, 0.2);
+    let fresh = || Troubled::new(simulated_backend(&cfg, None, &sc).unwrap());
+
+    let mut be = fresh();
+    be.fail_at = Some(30);
+    let log = run(&cfg, &sc, &mut be, &free_run(), &never_stop(), &mut |_| {
+        true
+    })
+    .unwrap();
+    assert_eq!(
+        log.summary.stop,
+        StopReason::Backend(BackendError::Driver { code: 7 })
+    );
+    assert_eq!((log.summary.rows, log.summary.stop_tick), (31, Some(30)));
+    assert!(log.row(30).unwrap().meas_q_l.is_nan());
+    assert!(be.stops >= 1 && !be.applied_after_stop);
+
+    let stop = never_stop();
+    let mut be = fresh();
+    let log = run(&cfg, &sc, &mut be, &free_run(), &stop, &mut |row| {
+        if row.tick == 49.0 {
+            stop.store(true, Ordering::Relaxed);
+        }
+        true
+    })
+    .unwrap();
+    assert_eq!(log.summary.stop, StopReason::StopFlag);
+    assert_eq!(log.summary.rows, 50);
+    assert!(be.stops >= 1);
+
+    let mut be = fresh();
+    let log = run(&cfg, &sc, &mut be, &free_run(), &never_stop(), &mut |row| {
+        row.tick < 9.0
+    })
+    .unwrap();
+    assert_eq!(log.summary.stop, StopReason::Observer);
+    assert_eq!(log.summary.rows, 10);
+    assert!(be.stops >= 1);
+
+    let mut be = fresh();
+    let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        run(&cfg, &sc, &mut be, &free_run(), &never_stop(), &mut |row| {
+            assert!(row.tick < 5.0, "observer bug");
+            true
+        })
+    }));
+    assert!(caught.is_err());
+    assert!(be.stops >= 1, "the drop guard stopped the backend");
+    assert!(be.hw.is_stopped());
+}
+
+#[test]
+fn setup_errors_name_the_problem() {
+    let cfg = ActuatorConfig::paper_prototype();
+    let sc = busy_scenario(&cfg, 0.01);
+    let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
+    let mut out = vec![0.0; 5];
+    let e = vssea_core::runner::run_into(
+        &cfg,
+        &sc,
+        &mut hw,
+        &free_run(),
+        &never_stop(),
+        &mut |_| true,
+        &mut out,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("5 values"), "{e}");
+    let mut limits = SafetyLimits::from_config(&cfg, sc.dt).unwrap();
+    limits.max_deflection = -1.0;
+    let opts = RunOptions {
+        limits: Some(limits),
+        ..free_run()
+    };
+    let e = run(&cfg, &sc, &mut hw, &opts, &never_stop(), &mut |_| true).unwrap_err();
+    assert!(e.to_string().contains("limits.max_deflection = -1"), "{e}");
+    assert_eq!(channel_index("safety_fault"), Some(RUN_CHANNELS.len() - 3));
+}
