@@ -182,6 +182,69 @@ def _cmd_datasheet(args: argparse.Namespace) -> int:
     return 0
 
 
+def _spring_arg(text: str):
+    """``--spring``: map, sdm, sdm_eq11 or linear:K (Nm/rad)."""
+    if text in ("map", "sdm", "sdm_eq11"):
+        return text
+    kind, _, k = text.partition(":")
+    try:
+        if kind == "linear" and float(k) > 0:
+            return {"linear": float(k)}
+    except ValueError:
+        pass
+    raise argparse.ArgumentTypeError(f"{text!r}: expected map, sdm, sdm_eq11 or linear:K with K > 0 (Nm/rad)")
+
+
+def _cmd_emulate(args: argparse.Namespace) -> int:
+    import json
+    import signal
+
+    from .device import Emulator
+    from .simulation import Simulator
+
+    spec = None
+    if args.spec:
+        with open(args.spec) as f:
+            try:
+                spec = json.load(f)
+            except ValueError as e:
+                raise VsseaError(f"{args.spec}: not a JSON scenario spec ({e})") from None
+    sim = Simulator(_config(args.config), spring=args.spring)
+    emu = Emulator(
+        args.addr,
+        simulator=sim,
+        experiment=args.experiment,
+        spec=spec,
+        watchdog_ms=args.watchdog_ms,
+        command_window_ms=args.command_window_ms,
+        seconds=args.seconds or None,
+    )
+    print(f"vssea emulator on {emu.address}", flush=True)
+    # SIGTERM and Ctrl-C both end the run at a period boundary; the counters are printed.
+    terminated: list[int] = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: terminated.append(signum))
+    try:
+        while True:
+            try:
+                if emu.wait(0.05):
+                    break
+                if terminated:
+                    emu.stop()
+            except KeyboardInterrupt:
+                emu.stop()
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    r = emu.result() or {}
+    stats = ", ".join(f"{k} {v}" for k, v in r.get("stats", {}).items())
+    print(
+        f"vssea emulator: {r.get('periods', 0)} periods; {stats}; "
+        f"watchdog {'tripped' if r.get('watchdog_tripped') else 'not tripped'}; "
+        f"applied currents {r.get('applied', [0.0, 0.0])} A",
+        flush=True,
+    )
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vssea", description="Variable Stiffness Series Elastic Actuator toolkit")
     p.add_argument("--version", action="version", version=f"vssea {__version__}")
@@ -234,6 +297,28 @@ def _parser() -> argparse.ArgumentParser:
     ds.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
     ds.add_argument("--out", help="also write DIR/datasheet.md")
     ds.set_defaults(func=_cmd_datasheet)
+
+    em = sub.add_parser(
+        "emulate",
+        help="run the simulated actuator behind the device protocol on UDP in real time (prints its address first)",
+        description="The device emulator: the simulated actuator behind the wire protocol (docs/protocol.md) "
+        "on UDP, 1 kHz on absolute deadlines, with the device watchdog. The first line is "
+        "'vssea emulator on HOST:PORT'. Ctrl-C or SIGTERM stop it (exit code 0) and print the link counters.",
+    )
+    em.add_argument("--addr", default="127.0.0.1:5005", help="address to bind, HOST:PORT (default 127.0.0.1:5005; port 0: any)")
+    em.add_argument("--seconds", type=float, default=0.0, help="stop after this many seconds (default 0: until stopped)")
+    em.add_argument("--watchdog-ms", type=float, default=5.0, help="device watchdog timeout, ms (default 5)")
+    em.add_argument(
+        "--command-window-ms", type=float, default=0.5, help="how long the device waits for each command, ms (default 0.5)"
+    )
+    em.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
+    em.add_argument(
+        "--spring", type=_spring_arg, default="map", help="spring model: map (default), sdm, sdm_eq11, linear:K (Nm/rad)"
+    )
+    world = em.add_mutually_exclusive_group()
+    world.add_argument("--experiment", help="simulate the world (load, wall, initial state) of this vssea.EXPERIMENTS name")
+    world.add_argument("--spec", help="simulate the world of this scenario spec (JSON file)")
+    em.set_defaults(func=_cmd_emulate)
     return p
 
 

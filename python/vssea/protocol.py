@@ -261,10 +261,34 @@ class Link:
             if isinstance(f, SensorFrame):
                 return f
 
-    def query(self, timeout: float = 0.5) -> SensorFrame | None:
-        """Announce this host with a disabling zero-current command and return the next sensor frame."""
+    def drain(self) -> SensorFrame | None:
+        """Read every datagram already queued; returns the newest valid sensor frame among them (or None)."""
+        newest = None
+        self._sock.setblocking(False)
+        try:
+            while True:
+                try:
+                    data = self._sock.recv(2048)
+                except (BlockingIOError, ConnectionRefusedError):
+                    break
+                try:
+                    f = decode(data)
+                except ProtocolError:
+                    continue
+                if isinstance(f, SensorFrame):
+                    newest = f
+        finally:
+            self._sock.setblocking(True)
+        return newest
+
+    def query(self, timeout: float = 0.5, settle: float = 0.005) -> SensorFrame | None:
+        """The device's present state: announce this host with a disabling zero-current command, wait
+        ``settle`` s (a few device periods) and return the newest sensor frame (None if none within
+        ``timeout`` s). The device streams a frame every period, so older queued frames are skipped."""
+        self.drain()
         self.command((0.0, 0.0), enable=False)
-        return self.receive(timeout)
+        time.sleep(settle)
+        return self.drain() or self.receive(timeout)
 
 
 def hexdump(data: bytes) -> str:

@@ -8,15 +8,26 @@
 //! `DeviceStatus` bits); a command payload is `currents` (2 floats, wire A) and `flags` (int,
 //! `CommandFlags` bits; bit 0 enables).
 
-use crate::{Error, VsseaError, R};
+use crate::{ActuatorConfig, Error, TorqueMap, VsseaError, R};
 use pyo3::create_exception;
-use pyo3::exceptions::PyTypeError;
+use pyo3::exceptions::{PyOSError, PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use vssea_core::dynamics::{Plant, State};
+use vssea_core::hardware::SimulatedHardware;
+use vssea_core::map::TorqueMap as CoreMap;
 use vssea_core::protocol::{
     self, CommandFlags, CommandFrame, DeviceStatus, FrameError, Message, MsgType, Payload,
     SensorFrame, MAX_FRAME_LEN,
 };
+use vssea_core::sensors::SensorModel;
+use vssea_core::spec::ScenarioSpec;
+use vssea_core::udp::{Emulator, EmulatorOptions, LinkStats};
+use vssea_core::ActuatorConfig as CoreConfig;
 
 create_exception!(
     _core,
@@ -172,6 +183,249 @@ fn decode_frame<'py>(py: Python<'py>, data: &[u8]) -> R<Bound<'py, PyDict>> {
     message_to_dict(py, &m).map_err(Error)
 }
 
+// ---------------------------------------------------------------------------------------------
+// Device emulator
+
+/// What an emulator thread hands back when it ends.
+#[derive(Clone, Copy, Debug)]
+struct EmulatorEnd {
+    periods: u64,
+    stats: LinkStats,
+    watchdog_tripped: bool,
+    applied: [f64; 2],
+}
+
+fn stats_dict<'py>(py: Python<'py>, s: &LinkStats) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("sent", s.sent)?;
+    d.set_item("received", s.received)?;
+    d.set_item("bad_crc", s.bad_crc)?;
+    d.set_item("rejected", s.rejected)?;
+    d.set_item("dropped", s.dropped)?;
+    d.set_item("missed", s.missed)?;
+    d.set_item("send_errors", s.send_errors)?;
+    Ok(d)
+}
+
+/// Set up the simulated world of `spec` behind the protocol at `addr` and run it until `stop`
+/// or `ticks` periods. Reports the bound address (or the set-up error) through `ready`.
+fn emulator_thread(
+    cfg: CoreConfig,
+    map: Option<CoreMap>,
+    spec: ScenarioSpec,
+    addr: String,
+    opts: EmulatorOptions,
+    ticks: Option<u64>,
+    stop: Arc<AtomicBool>,
+    ready: mpsc::Sender<Result<String, (bool, String)>>,
+) -> Option<EmulatorEnd> {
+    let setup = || -> Result<_, (bool, String)> {
+        let sc = spec.scenario(&cfg).map_err(|e| (false, e.to_string()))?;
+        let view = map.as_ref().map(|m| m.view());
+        let mut plant = Plant::new(&cfg, view, &sc.plant, sc.wall, sc.dt, sc.substeps)
+            .map_err(|e| (false, e.to_string()))?;
+        let x0 = sc.initial.roller.unwrap_or(cfg.rollers.max);
+        plant.set_state(State::at_rest(&cfg, sc.initial.gear, sc.initial.link, x0));
+        let sensors =
+            SensorModel::new(&cfg, &sc.sensors, sc.dt).map_err(|e| (false, e.to_string()))?;
+        let hw = SimulatedHardware::new(plant, sensors, sc.load);
+        let opts = EmulatorOptions {
+            period: Duration::from_secs_f64(sc.dt),
+            ..opts
+        };
+        let emu = Emulator::bind(hw, addr.as_str(), opts).map_err(|e| {
+            (
+                e.kind() != std::io::ErrorKind::InvalidInput,
+                format!("{addr}: {e}"),
+            )
+        })?;
+        let bound = emu.local_addr().map_err(|e| (true, e.to_string()))?;
+        Ok((emu, bound.to_string()))
+    };
+    let mut emu = match setup() {
+        Ok((emu, bound)) => {
+            let _ = ready.send(Ok(bound));
+            emu
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return None;
+        }
+    };
+    let periods = match emu.run(ticks, &stop) {
+        Ok(n) => n,
+        Err(_) => 0,
+    };
+    Some(EmulatorEnd {
+        periods,
+        stats: emu.stats(),
+        watchdog_tripped: emu.watchdog().tripped(),
+        applied: [emu.applied().i_m1, emu.applied().i_m2],
+    })
+}
+
+/// A device emulator running in its own thread (the GIL is not held while it runs): the
+/// simulated actuator of a scenario spec (its plant options, spring, sensors, load, wall,
+/// initial state) behind the wire protocol on UDP, in real time on absolute deadlines of
+/// the spec's `dt`, with the device watchdog.
+#[pyclass(module = "vssea._core", name = "EmulatorHandle")]
+struct EmulatorHandle {
+    address: String,
+    stop: Arc<AtomicBool>,
+    thread: Mutex<Option<JoinHandle<Option<EmulatorEnd>>>>,
+    end: Mutex<Option<EmulatorEnd>>,
+}
+
+#[pymethods]
+impl EmulatorHandle {
+    /// Bind at `address` (`"127.0.0.1:0"`: any free port) and start. `spec` is the JSON of a
+    /// scenario spec whose world is simulated (its `mode`, references and gains are unused:
+    /// the host controls); `map` is needed for the map spring. `watchdog_us` in `[1, 10^7]`,
+    /// `command_window_us` shorter than the period; `seconds` > 0 ends after that long (the
+    /// device "dies": it stops sending and receiving), `None` runs until `stop()`.
+    #[new]
+    #[pyo3(signature = (config, map, spec, address, watchdog_us, command_window_us, seconds=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        config: &ActuatorConfig,
+        map: Option<PyRef<'_, TorqueMap>>,
+        spec: &str,
+        address: String,
+        watchdog_us: u64,
+        command_window_us: u64,
+        seconds: Option<f64>,
+    ) -> R<Self> {
+        let parsed: ScenarioSpec = serde_json::from_str(spec).map_err(|e| {
+            Error(crate::sim::ScenarioError::new_err(format!(
+                "invalid emulator world spec: {e}"
+            )))
+        })?;
+        let cfg = config.0;
+        let map = map.map(|m| m.0.clone());
+        if map.as_ref().is_some_and(|m| *m.config() != cfg) {
+            return Err(vssea_core::fault::SetupError::MapConfigMismatch.into());
+        }
+        if parsed.needs_map() && map.is_none() {
+            return Err(vssea_core::fault::SetupError::MissingMap.into());
+        }
+        let dt = parsed.dt.unwrap_or(1e-3);
+        let ticks = match seconds {
+            None => None,
+            Some(s) if s.is_finite() && s > 0.0 && s <= 1e7 => Some((s / dt).round() as u64),
+            Some(s) => {
+                return Err(Error(crate::sim::ScenarioError::new_err(format!(
+                    "emulator.seconds = {s} is outside the allowed range (0, 1e7]"
+                ))))
+            }
+        };
+        let opts = EmulatorOptions {
+            command_window: Duration::from_micros(command_window_us),
+            watchdog_timeout_us: watchdog_us,
+            ..EmulatorOptions::default()
+        };
+        let stop = Arc::new(AtomicBool::new(false));
+        let (tx, rx) = mpsc::channel();
+        let flag = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("vssea-emulator".into())
+            .spawn(move || emulator_thread(cfg, map, parsed, address, opts, ticks, flag, tx))
+            .map_err(|e| Error(PyOSError::new_err(e.to_string())))?;
+        let answer = py.detach(move || rx.recv());
+        match answer {
+            Ok(Ok(address)) => Ok(EmulatorHandle {
+                address,
+                stop,
+                thread: Mutex::new(Some(thread)),
+                end: Mutex::new(None),
+            }),
+            Ok(Err((os, msg))) => {
+                let _ = thread.join();
+                Err(Error(if os {
+                    PyOSError::new_err(msg)
+                } else {
+                    crate::sim::ScenarioError::new_err(msg)
+                }))
+            }
+            Err(_) => Err(Error(PyRuntimeError::new_err(
+                "the emulator thread ended before binding its socket",
+            ))),
+        }
+    }
+
+    /// The bound address, `"host:port"`.
+    #[getter]
+    fn address(&self) -> &str {
+        &self.address
+    }
+
+    /// Ask the emulator to stop at the end of its current period.
+    fn stop(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+
+    /// Wait up to `timeout` s (GIL released) for the emulator to end; returns whether it has.
+    #[pyo3(signature = (timeout=0.0))]
+    fn wait(&self, py: Python<'_>, timeout: f64) -> PyResult<bool> {
+        let deadline = Instant::now() + Duration::from_secs_f64(timeout.clamp(0.0, 1e6));
+        let mut slot = self
+            .thread
+            .lock()
+            .map_err(|_| PyRuntimeError::new_err("poisoned"))?;
+        let Some(handle) = slot.as_ref() else {
+            return Ok(true);
+        };
+        let done = py.detach(|| loop {
+            if handle.is_finished() {
+                return true;
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return false;
+            }
+            std::thread::sleep((deadline - now).min(Duration::from_millis(5)));
+        });
+        if done {
+            let h = slot.take().expect("checked above");
+            let end = h
+                .join()
+                .map_err(|_| PyRuntimeError::new_err("the emulator thread panicked"))?;
+            *self
+                .end
+                .lock()
+                .map_err(|_| PyRuntimeError::new_err("poisoned"))? = end;
+        }
+        Ok(done)
+    }
+
+    /// After the end: `{"periods", "stats": {sent, received, bad_crc, rejected, dropped,
+    /// missed, send_errors}, "watchdog_tripped", "applied": [A, A]}`; None while running.
+    fn result<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let end = *self
+            .end
+            .lock()
+            .map_err(|_| PyRuntimeError::new_err("poisoned"))?;
+        let Some(e) = end else { return Ok(None) };
+        let d = PyDict::new(py);
+        d.set_item("periods", e.periods)?;
+        d.set_item("stats", stats_dict(py, &e.stats)?)?;
+        d.set_item("watchdog_tripped", e.watchdog_tripped)?;
+        d.set_item("applied", e.applied.to_vec())?;
+        Ok(Some(d))
+    }
+}
+
+impl Drop for EmulatorHandle {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Ok(mut slot) = self.thread.lock() {
+            if let Some(h) = slot.take() {
+                let _ = h.join();
+            }
+        }
+    }
+}
+
 /// Register the protocol and emulator bindings on the module.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -208,5 +462,6 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     )?;
     m.add_function(wrap_pyfunction!(encode_frame, m)?)?;
     m.add_function(wrap_pyfunction!(decode_frame, m)?)?;
+    m.add_class::<EmulatorHandle>()?;
     Ok(())
 }
