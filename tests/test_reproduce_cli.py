@@ -92,4 +92,4 @@ def test_datasheet_command(tmp_path):
     r = run("datasheet", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     assert "| stiffness range | 20 - 1000 Nm/rad |" in r.stdout
-    assert (tmp_path / "datasheet.md").read_text().startswith("| Table I column |")
+    assert "| Table I column |" in (tmp_path / "datasheet.md").read_text()

@@ -38,11 +38,14 @@ __all__ = [
     "StepMetrics",
     "TrackingError",
     "closed_loop",
+    "damping_sweep",
     "disturbance_rejection",
     "force_tracking_error",
     "linearize",
+    "loop_damping",
     "modulation_energy",
     "oscillation",
+    "spring_mode",
     "step_metrics",
     "stiffness_sweep",
     "tracking_error",
@@ -335,4 +338,79 @@ def stiffness_sweep(config: ActuatorConfig | None = None, stiffnesses=None, map=
                 "stable": stable,
             }
         )
+    return rows
+
+
+def spring_mode(plant) -> tuple[float, float]:
+    """Natural frequency (Hz) and damping ratio of the spring mode of a :func:`linearize` plant.
+
+    The plant has a free rigid-body mode (a pole at 0 and a slow one set by the absolute viscous
+    terms) and the spring mode; the spring mode is the remaining pole pair ``p1, p2``, complex or
+    (overdamped) real: ``w_n = sqrt(p1 p2)``, ``zeta = -(p1 + p2) / (2 w_n)`` (> 1 when overdamped).
+    """
+    poles = np.linalg.eigvals(np.asarray(plant.A))
+    pair = poles[np.argsort(np.abs(poles))][2:]
+    wn = math.sqrt(abs(float(np.real(pair[0] * pair[1]))))
+    return wn / (2 * math.pi), float(-np.real(pair[0] + pair[1]) / (2 * wn))
+
+
+def loop_damping(closed) -> dict:
+    """The least damped pole of a closed loop (:func:`closed_loop`): ``damping_ratio`` (``-Re p / |p|``
+    of the least damped complex pole; -1 if a real pole is unstable, 1 if all poles are real and
+    stable), ``frequency`` (Hz, ``|p|`` of that pole; 0 for a real one), ``max_real_part`` (1/s) and
+    ``stable``."""
+    import control
+
+    poles = np.asarray(control.poles(closed), dtype=complex)
+    cplx = poles[np.abs(poles.imag) > 1e-9 * np.maximum(1.0, np.abs(poles))]
+    real = poles[np.abs(poles.imag) <= 1e-9 * np.maximum(1.0, np.abs(poles))]
+    zeta, freq = 1.0, 0.0
+    if cplx.size:
+        z = -cplx.real / np.abs(cplx)
+        i = int(np.argmin(z))
+        zeta, freq = float(z[i]), float(np.abs(cplx[i]) / (2 * math.pi))
+    if real.size and float(real.real.max()) > 0:
+        zeta, freq = -1.0, 0.0
+    mr = float(poles.real.max())
+    return {"damping_ratio": zeta, "frequency": freq, "max_real_part": mr, "stable": mr < 0}
+
+
+def damping_sweep(
+    config: ActuatorConfig | None = None,
+    relative_damping=(0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0),
+    stiffnesses=(21.0, 985.0),
+    map=None,
+    loop: str = "link_position",
+) -> list[dict]:
+    """How the relative (VSAM) damping ``b_rel`` (``vsam.relative_damping``, Nm s/rad) sets the
+    damping of the spring mode, open loop and under one of Eqs. 12-14 (default Eq. 13, whose
+    derivative term gives the spring mode negative damping, docs/dynamics.md section 6).
+
+    One row per ``(b_rel, stiffness)``: ``relative_damping`` (Nm s/rad), ``stiffness`` (Nm/rad,
+    zero deflection), ``natural_frequency`` (Hz) and ``open_loop_damping`` of the spring mode
+    (:func:`spring_mode`), ``closed_loop_damping``, ``closed_loop_frequency`` (Hz), ``stable``
+    (:func:`loop_damping` of :func:`closed_loop`). The 1 ms sampling is not modelled.
+    """
+    from .mechanics import TorqueMap
+
+    cfg = config if config is not None else ActuatorConfig.paper_prototype()
+    m = map if map is not None else TorqueMap.build(cfg)  # the spring does not depend on b_rel
+    rows = []
+    for b in relative_damping:
+        c = cfg.replace({"vsam.relative_damping": float(b)})
+        for k0 in stiffnesses:
+            plant = linearize(c, float(k0), 0.0, m)
+            fn, zeta = spring_mode(plant)
+            cl = loop_damping(closed_loop(plant, loop))
+            rows.append(
+                {
+                    "relative_damping": float(b),
+                    "stiffness": float(k0),
+                    "natural_frequency": fn,
+                    "open_loop_damping": zeta,
+                    "closed_loop_damping": cl["damping_ratio"],
+                    "closed_loop_frequency": cl["frequency"],
+                    "stable": cl["stable"],
+                }
+            )
     return rows

@@ -159,10 +159,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     cfg = _config(args.config)
     res = report.reproduce(args.out, progress=not args.quiet, simulator=Simulator(cfg))
-    # The mechanism part of the report: the torque map, its summary and Figs. 5c, 7, 8.
-    _write_map(cfg, args.out)
+    # The torque map and its summary (the report already holds Figs. 5c, 7, 8).
+    _write_map(cfg, args.out, plots=False)
     held = sum(c.holds for c in res["claims"])
-    print(f"{held} of {len(res['claims'])} claims hold; report: {res['report']}")
+    print(f"{held} of {len(res['claims'])} claims hold; report: {res['report']} and {res['html']}")
     for c in res["claims"]:
         if not c.holds:
             print(f"- does not hold: {c.id} ({c.figure}): {c.ours}")
@@ -173,12 +173,12 @@ def _cmd_datasheet(args: argparse.Namespace) -> int:
     from . import datasheet as D
     from .simulation import Simulator
 
-    text = D.to_markdown(D.datasheet(simulator=Simulator(_config(args.config))))
+    sim = Simulator(_config(args.config))
+    sheet = D.datasheet(simulator=sim)
+    print(D.to_markdown(sheet))
     if args.out:
-        os.makedirs(args.out, exist_ok=True)
-        with open(os.path.join(args.out, "datasheet.md"), "w") as f:
-            f.write(text + "\n")
-    print(text)
+        for p in D.write(sheet, args.out, plots=not args.no_plots, map=sim.map):
+            print(f"- wrote {p}")
     return 0
 
 
@@ -287,7 +287,10 @@ def _parser() -> argparse.ArgumentParser:
     ex = sub.add_parser("experiments", help="list the experiments with their modes, variants and paper defaults")
     ex.set_defaults(func=_cmd_experiments)
 
-    rp = sub.add_parser("reproduce", help="run every experiment; write runs, Figs. 9-15 and report.md (claims table)")
+    rp = sub.add_parser(
+        "reproduce",
+        help="run every experiment; write runs, Figs. 5c, 7-15, the datasheet and report.md / report.html (claims table)",
+    )
     rp.add_argument("--out", default="vssea-out", help="output folder (default: vssea-out)")
     rp.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
     rp.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -295,7 +298,10 @@ def _parser() -> argparse.ArgumentParser:
 
     ds = sub.add_parser("datasheet", help="the VSA datasheet (Grioli et al.) and the paper's Table I row, computed")
     ds.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
-    ds.add_argument("--out", help="also write DIR/datasheet.md")
+    ds.add_argument(
+        "--out", help="also write DIR/datasheet.md, datasheet.json, the families and tables as CSV and the figures"
+    )
+    ds.add_argument("--no-plots", action="store_true", help="with --out: no PNG figures")
     ds.set_defaults(func=_cmd_datasheet)
 
     em = sub.add_parser(

@@ -3,6 +3,8 @@
 Each ``figN(runs)`` takes a mapping ``(mode, variant) -> Run`` (as :func:`vssea.report.run_all`
 returns per experiment; missing panels raise ``KeyError``) and returns a matplotlib ``Figure``;
 axes carry units. :func:`write_experiment_figures` saves all of them as PNG.
+:func:`relative_damping` draws the sensitivity of Fig. 10 to the relative (VSAM) damping from
+:func:`vssea.report.relative_damping_sensitivity`'s rows.
 """
 
 from __future__ import annotations
@@ -15,7 +17,19 @@ matplotlib.use("Agg")  # headless by default
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["FIGURES", "fig9", "fig10", "fig11", "fig12", "fig13", "fig14", "fig15", "write_experiment_figures"]
+__all__ = [
+    "FIGURES",
+    "fig9",
+    "fig10",
+    "fig11",
+    "fig12",
+    "fig13",
+    "fig14",
+    "fig15",
+    "relative_damping",
+    "relative_damping_figure",
+    "write_experiment_figures",
+]
 
 
 def _grid(nrows, ncols, title, figsize=None):
@@ -167,3 +181,56 @@ def write_experiment_figures(runs_by_experiment, out: str | os.PathLike) -> list
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def relative_damping(rows, chosen: float | None = None, traces=(1.0, 1.5, 3.0)):
+    """Fig. 10 against the relative damping ``b_rel``: a) damping ratios (least damped closed-loop pole
+    under Eq. 13, solid; open-loop spring mode, dashed) for soft and stiff; b) the simulated link
+    oscillation of Fig. 10 (rad p-p, steady and transient); c) the soft Fig. 10 link angle at the
+    ``traces`` values of ``b_rel`` (Nm s/rad) present in ``rows``. ``chosen``: the configured value, marked."""
+    fig, axes = _grid(1, 3, "Sensitivity of Fig. 10 to the relative (VSAM) damping b_rel", figsize=(15, 4.2))
+    b = [r["relative_damping"] for r in rows]
+    ax = axes[0, 0]
+    for mode, col in (("soft", "C0"), ("stiff", "C1")):
+        ax.plot(b, [r[f"{mode}_closed_loop_damping"] for r in rows], "o-", color=col, label=f"{mode}: under Eq. 13")
+        ax.plot(
+            b,
+            [min(r[f"{mode}_open_loop_damping"], 1.5) for r in rows],
+            "--",
+            color=col,
+            label=f"{mode}: open loop (clipped at 1.5)",
+        )
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set(xlabel="relative damping b_rel [Nm s/rad]", ylabel="damping ratio [1]", title="a) spring mode, linearised")
+    ax = axes[0, 1]
+    ax.plot(b, [max(r["soft_steady"], 1e-6) for r in rows], "o-", color="C0", label="soft, 4-5 s (before its load)")
+    ax.plot(b, [max(r["stiff_steady"], 1e-6) for r in rows], "o-", color="C1", label="stiff, 4-5 s (after 10 Nm)")
+    ax.plot(b, [r["soft_transient"] for r in rows], ":", color="C0", label="soft transient, 1.5-3 s")
+    ax.axhline(0.05, color="k", ls=":", lw=1, label="0.05 rad p-p: does not settle")
+    ax.set(
+        xlabel="relative damping b_rel [Nm s/rad]",
+        ylabel="link oscillation [rad p-p]",
+        yscale="log",
+        title="b) simulated Fig. 10: does the loop settle?",
+    )
+    ax = axes[0, 2]
+    for r in rows:
+        if r["relative_damping"] in traces and "runs" in r:
+            run = r["runs"]["soft"]
+            ax.plot(run.t, run["q_l"], lw=1, label=f"b_rel = {r['relative_damping']:g} Nm s/rad")
+    ax.axhline(np.pi / 2, color="k", ls="--", lw=1, label="reference pi/2")
+    ax.set(xlabel="time [s]", ylabel="link angle q_l [rad]", title="c) soft mode (21 Nm/rad), Fig. 10b")
+    for a in axes.flat[:2]:
+        if chosen is not None:
+            a.axvline(chosen, color="gray", lw=6, alpha=0.25, label=f"configured: {chosen:g}")
+    for a in axes.flat:
+        a.legend(fontsize=7)
+    return fig
+
+
+def relative_damping_figure(rows, path: str | os.PathLike, chosen: float | None = None) -> str:
+    """Save :func:`relative_damping` as a PNG at ``path``; returns the path."""
+    fig = relative_damping(rows, chosen)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return os.fspath(path)

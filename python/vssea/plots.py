@@ -1,4 +1,5 @@
-"""Figures of the mechanism: the paper's Fig. 5c, Fig. 7 and Fig. 8, from the model.
+"""Figures of the mechanism: the paper's Fig. 5c, Fig. 7 and Fig. 8, from the model, and the
+datasheet's figures (torque- and stiffness-deflection families, energy to change and hold stiffness).
 
 Each function returns a matplotlib ``Figure`` (the caller saves or shows it); axes carry units.
 """
@@ -15,7 +16,15 @@ import numpy as np  # noqa: E402
 
 from .mechanics import TorqueMap, Vsam  # noqa: E402
 
-__all__ = ["fig5c_torque_components", "fig7_torque_stiffness", "fig8_motor2_load", "write_mechanics_figures"]
+__all__ = [
+    "datasheet_energy",
+    "datasheet_families",
+    "fig5c_torque_components",
+    "fig7_torque_stiffness",
+    "fig8_motor2_load",
+    "write_datasheet_figures",
+    "write_mechanics_figures",
+]
 
 
 def _roller_positions(vsam: Vsam, n: int = 5) -> np.ndarray:
@@ -143,6 +152,91 @@ def write_mechanics_figures(vsam: Vsam, out_dir: str | os.PathLike, map_: Torque
     ):
         path = os.path.join(os.fspath(out_dir), name)
         fig.savefig(path, dpi=120)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def datasheet_families(sheet: dict):
+    """The datasheet's families (``vssea.datasheet.datasheet``): a) torque-deflection and
+    b) stiffness-deflection at each stiffness setting, over the setting's maximum deflection."""
+    fig, (ax_t, ax_k) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    for f in sheet["families"]:
+        q = np.degrees(f["deflection"])
+        (line,) = ax_t.plot(q, f["torque"], label=f"{f['stiffness']:.0f} Nm/rad (x_r = {1e3 * f['roller_position']:.1f} mm)")
+        ax_k.plot(q, f["local_stiffness"], color=line.get_color())
+    ax_t.set(xlabel="deflection q = q_l - q_g [deg]", ylabel="spring torque tau_s [Nm]", title="a) torque-deflection")
+    ax_k.set(
+        xlabel="deflection q = q_l - q_g [deg]",
+        ylabel="stiffness d tau_s / dq [Nm/rad]",
+        yscale="log",
+        title="b) stiffness-deflection",
+    )
+    ax_t.legend(fontsize=7, title="zero-deflection stiffness", title_fontsize=7)
+    for ax in (ax_t, ax_k):
+        ax.grid(alpha=0.3)
+    fig.suptitle("Datasheet: torque and stiffness over deflection per stiffness setting (to each setting's maximum deflection)")
+    return fig
+
+
+def datasheet_energy(sheet: dict, vsam: Vsam | None = None, map_: TorqueMap | None = None):
+    """a) Energy to change stiffness softest -> each setting (up) and back, at equilibrium and at a
+    deflection; b) copper power to hold each setting against the leaves' axial force over deflection
+    (needs ``map_``; without it only panel a is drawn)."""
+    fig, axes = plt.subplots(
+        1, 2 if map_ is not None else 1, figsize=(11 if map_ is not None else 6, 4.2), constrained_layout=True, squeeze=False
+    )
+    ax = axes[0, 0]
+    for at, marker in (("equilibrium", "o"), ("deflection", "s")):
+        rows = [s for s in sheet["stiffness_steps"] if s["at"] == at]
+        if not rows:
+            continue
+        k = [s["to_stiffness"] for s in rows]
+        lab = "equilibrium" if at == "equilibrium" else f"at {np.degrees(sheet['energy_deflection']):.1f} deg"
+        ax.plot(k, [s["energy_up"] for s in rows], marker + "-", label=f"softest -> k, {lab}")
+        ax.plot(k, [s["energy_back"] for s in rows], marker + "--", label=f"k -> softest, {lab}")
+    ax.set(
+        xlabel="target zero-deflection stiffness k [Nm/rad]",
+        ylabel="motor-2 electrical energy per move [J]",
+        xscale="log",
+        title=f"a) energy to change stiffness ({sheet['move_time']:g} s moves)",
+    )
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    if map_ is not None:
+        ax = axes[0, 1]
+        cfg = map_.config
+        for f, p in zip(sheet["families"], sheet["per_stiffness"], strict=True):
+            q = np.geomspace(1e-3, 1.0, 60) * p["max_deflection"]
+            tau2 = map_.motor2_torque(np.full_like(q, p["roller_position"]), q)
+            power = cfg["motor2.resistance"] * (np.asarray(tau2) / cfg["motor2.torque_constant"]) ** 2
+            ax.plot(np.degrees(q), power, label=f"{f['stiffness']:.0f} Nm/rad")
+        ax.set(
+            xlabel="deflection q [deg]",
+            ylabel="motor-2 copper power to hold [W]",
+            yscale="log",
+            title="b) power to hold stiffness (0 W at q = 0)",
+        )
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.suptitle("Datasheet: energy to change and to hold stiffness (motor 2)")
+    return fig
+
+
+def write_datasheet_figures(sheet: dict, out_dir: str | os.PathLike, map_: TorqueMap | None = None) -> list[str]:
+    """Write ``datasheet_families.png`` and ``datasheet_energy.png`` into ``out_dir``; returns the paths."""
+    os.makedirs(out_dir, exist_ok=True)
+    if map_ is None:
+        from ._core import ActuatorConfig
+
+        map_ = TorqueMap.build(ActuatorConfig.from_toml_string(sheet["config_toml"])) if "config_toml" in sheet else None
+    paths = []
+    for name, fig in (
+        ("datasheet_families.png", datasheet_families(sheet)),
+        ("datasheet_energy.png", datasheet_energy(sheet, map_=map_)),
+    ):
+        path = os.path.join(os.fspath(out_dir), name)
+        fig.savefig(path, dpi=100)
         plt.close(fig)
         paths.append(path)
     return paths

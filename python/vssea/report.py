@@ -3,8 +3,11 @@ each of the paper's claims against the simulated runs.
 
 :func:`run_all` runs every panel of Figs. 9-14 (Fig. 15 is computed from the Fig. 14 runs) plus the
 side runs a claim needs (the soft link loop at several loads, the stiff 1 Hz tracking at a feasible
-amplitude); :func:`evaluate_claims` turns them into :class:`Claim` rows; :func:`reproduce` writes
-runs, figures and ``report.md``. The verdicts are computed, not typed: a claim that does not
+amplitude); :func:`evaluate_claims` turns them into :class:`Claim` rows;
+:func:`relative_damping_sensitivity` repeats Fig. 10 over the relative (VSAM) damping, the one
+modelling choice that decides it; :func:`reproduce` writes runs, figures (Figs. 5c, 7, 8, 9-15, the
+datasheet's and the sensitivity's), the datasheet files and the report as ``report.md`` and a
+self-contained ``report.html``. The verdicts are computed, not typed: a claim that does not
 reproduce in the model says so, with the reason (``docs/dynamics.md`` section 6).
 """
 
@@ -20,9 +23,10 @@ import numpy as np
 from . import analysis as A
 from . import experiments as E
 from ._core import __version__
-from .simulation import Simulator
+from ._tables import Table
+from .simulation import SOFT, STIFF, Simulator
 
-__all__ = ["Claim", "evaluate_claims", "reproduce", "run_all", "side_runs"]
+__all__ = ["Claim", "evaluate_claims", "relative_damping_sensitivity", "reproduce", "run_all", "side_runs"]
 
 #: Extra runs the claims need: key -> (experiment, mode, variant, overrides).
 SIDE_RUNS = {
@@ -79,6 +83,23 @@ class Claim:
     note: str = ""
 
 
+def _fig10_checks(r10s, r10k) -> dict:
+    """Fig. 10's two outcomes from a soft and a stiff link-PID run: the stiff loop rejects its load
+    (back within 5 mrad of pi/2 and stays there) and the soft loop vibrates (link oscillation from
+    1.5 s to the load > 0.05 rad p-p and twice the stiff one's). Used by the claims and the
+    relative-damping sensitivity, so both judge alike."""
+    d = A.disturbance_rejection(r10k.t, r10k["q_l"], t_dist=r10k.params["load_time"], nominal=math.pi / 2, tolerance=5e-3)
+    osc_s = A.oscillation(r10s.t, r10s["q_l"], start=1.5, end=r10s.params["load_time"])
+    osc_k = A.oscillation(r10k.t, r10k["q_l"], start=1.5, end=r10k.params["load_time"])
+    return {
+        "stiff_disturbance": d,
+        "stiff_rejects": bool(math.isfinite(d.recovery_time) and abs(d.final_deviation) < 5e-3),
+        "soft_oscillation": osc_s,
+        "stiff_oscillation": osc_k,
+        "soft_vibrates": bool(osc_s > 2 * osc_k and osc_s > 0.05),
+    }
+
+
 def _rms(x) -> float:
     return float(np.sqrt(np.mean(np.asarray(x) ** 2)))
 
@@ -113,7 +134,8 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
         )
     )
     r10k, r10s = runs["fig10"][("stiff", None)], runs["fig10"][("soft", None)]
-    d = A.disturbance_rejection(r10k.t, r10k["q_l"], t_dist=r10k.params["load_time"], nominal=math.pi / 2, tolerance=5e-3)
+    f10 = _fig10_checks(r10s, r10k)
+    d = f10["stiff_disturbance"]
     out.append(
         Claim(
             "fig10-stiff",
@@ -121,7 +143,7 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             "link PID, stiff mode: rejects external loads up to 10 Nm",
             f"10 Nm: peak deviation {d.peak_deviation * 1e3:.1f} mrad, back within 5 mrad after {d.recovery_time:.3f} s, "
             f"final {d.final_deviation * 1e3:.2f} mrad",
-            math.isfinite(d.recovery_time) and abs(d.final_deviation) < 5e-3,
+            f10["stiff_rejects"],
         )
     )
     gear_dev = abs(float(r9k.window("q_l", 4.0).mean()) - math.pi / 2) / 15.0
@@ -135,15 +157,14 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             link_dev < gear_dev,
         )
     )
-    osc_s = A.oscillation(r10s.t, r10s["q_l"], start=1.5, end=r10s.params["load_time"])
-    osc_k = A.oscillation(r10k.t, r10k["q_l"], start=1.5, end=r10k.params["load_time"])
+    osc_s, osc_k = f10["soft_oscillation"], f10["stiff_oscillation"]
     out.append(
         Claim(
             "fig10-soft-vibrates",
             "Fig. 10b",
             "link PID, soft mode: transient degraded by large vibrations",
             f"link oscillation 1.5 s to the load: soft {osc_s:.3f} rad p-p, stiff {osc_k:.3f} rad p-p",
-            osc_s > 2 * osc_k and osc_s > 0.05,
+            f10["soft_vibrates"],
             "a limit cycle of the soft spring mode (negative damping of Eq. 13's Kd across the spring)",
         )
     )
@@ -351,26 +372,260 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
     return out
 
 
+#: The relative (VSAM) damping values of the sensitivity section, Nm s/rad.
+SENSITIVITY_DAMPING = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
+
+
+def relative_damping_sensitivity(
+    config=None, values=SENSITIVITY_DAMPING, *, progress: Callable[[str], None] | None = None, map=None
+) -> list[dict]:
+    """Fig. 10 and the linearised spring mode against the relative (VSAM) damping ``b_rel``.
+
+    For each value (Nm s/rad) of ``vsam.relative_damping``: the paper's Fig. 10 stiff run (10 Nm
+    at 2.5 s) and the soft run held 5 s before its 0.5 Nm load (so the loop's steady state shows),
+    and :func:`vssea.analysis.damping_sweep` at 21 and 985 Nm/rad. Row keys (rad p-p of ``q_l``
+    with the linear trend removed): ``soft_transient`` (1.5 to 3 s, the claims' window),
+    ``soft_steady`` (4 to 5 s), ``stiff_steady`` (4 to 5 s, after the load),
+    ``stiff_final_deviation`` (rad), ``stiff_rejects`` (as in the claims: back within 5 mrad),
+    ``soft_limit_cycle`` (``soft_steady`` > 0.05 rad: the soft loop does not settle, the paper's
+    "robust stability problems", Sec. IV-A), ``as_paper`` (both), ``{soft,stiff}_open_loop_damping``
+    and ``{soft,stiff}_closed_loop_damping`` (1, Eq. 13, continuous), ``runs`` (``{"soft", "stiff"}``).
+    """
+    from ._core import ActuatorConfig
+
+    base = config if config is not None else ActuatorConfig.paper_prototype()
+    lin = A.damping_sweep(base, values, (SOFT, STIFF), map)
+    rows = []
+    for b in values:
+        sim = Simulator(base.replace({"vsam.relative_damping": float(b)}))
+        rs = E.run("fig10", "soft", simulator=sim, load_time=5.0, duration=6.0)
+        rk = E.run("fig10", "stiff", simulator=sim)
+        c = _fig10_checks(rs, rk)
+        soft_steady = A.oscillation(rs.t, rs["q_l"], start=4.0, end=5.0)
+        ls = next(r for r in lin if r["relative_damping"] == b and r["stiffness"] == SOFT)
+        lk = next(r for r in lin if r["relative_damping"] == b and r["stiffness"] == STIFF)
+        rows.append(
+            {
+                "relative_damping": float(b),
+                "soft_transient": A.oscillation(rs.t, rs["q_l"], start=1.5, end=3.0),
+                "soft_steady": soft_steady,
+                "stiff_steady": A.oscillation(rk.t, rk["q_l"], start=4.0, end=5.0),
+                "stiff_final_deviation": c["stiff_disturbance"].final_deviation,
+                "stiff_rejects": c["stiff_rejects"],
+                "soft_limit_cycle": bool(soft_steady > 0.05),
+                "as_paper": bool(c["stiff_rejects"] and soft_steady > 0.05),
+                "soft_open_loop_damping": ls["open_loop_damping"],
+                "stiff_open_loop_damping": lk["open_loop_damping"],
+                "soft_closed_loop_damping": ls["closed_loop_damping"],
+                "stiff_closed_loop_damping": lk["closed_loop_damping"],
+                "runs": {"soft": rs, "stiff": rk},
+            }
+        )
+        if progress:
+            progress(f"b_rel {b:g}")
+    return rows
+
+
+def _sensitivity_blocks(rows: list[dict], chosen: float, figure: str | None) -> list:
+    ok = [r["relative_damping"] for r in rows if r["as_paper"]]
+    window = f"{min(ok):g} to {max(ok):g} Nm s/rad" if ok else "no value of the sweep"
+    yn = {True: "yes", False: "no"}
+    table = Table(
+        "Relative damping b_rel: the linearised spring mode and Fig. 10's outcome",
+        [
+            "b_rel [Nm s/rad]",
+            "spring-mode damping ratio open loop, soft / stiff",
+            "least damping ratio under Eq. 13, soft / stiff",
+            "soft link oscillation, transient 1.5-3 s / steady 4-5 s [rad p-p]",
+            "stiff link oscillation after the load, 4-5 s [rad p-p]",
+            "Fig. 10a: stiff rejects 10 Nm",
+            "Fig. 10b: soft loop does not settle",
+        ],
+        [
+            [
+                f"{r['relative_damping']:g}" + (" (configured)" if r["relative_damping"] == chosen else ""),
+                f"{r['soft_open_loop_damping']:.2f} / {r['stiff_open_loop_damping']:.3f}",
+                f"{r['soft_closed_loop_damping']:+.3f} / {r['stiff_closed_loop_damping']:+.3f}",
+                f"{r['soft_transient']:.3f} / {r['soft_steady']:.4f}",
+                f"{r['stiff_steady']:.5f}",
+                yn[r["stiff_rejects"]],
+                yn[r["soft_limit_cycle"]],
+            ]
+            for r in rows
+        ],
+        "Damping ratios from vssea.analysis.damping_sweep (continuous linearisation at zero deflection; a negative value "
+        "is an unstable mode, -1 an unstable real pole); oscillations from simulated Fig. 10 runs (the soft one held 5 s "
+        "before its load), linear trend removed; 'rejects' as in claim fig10-stiff, 'does not settle' = steady "
+        "oscillation above 0.05 rad p-p.",
+    )
+    text = (
+        "Eq. 13 feeds back the link, on the far side of the spring: its derivative term gives the spring mode a negative "
+        "damping of about Kd J_l / J_g (95 x 0.03 / 3.25 = 0.88 Nm s/rad), whatever the stiffness. Only the relative "
+        "damping between gear and link (`vsam.relative_damping`: roller and leaf friction, the harmonic drive; the "
+        "paper gives no value) counters it, so this one number decides Fig. 10. The paper shows a stable stiff loop "
+        "that rejects 10 Nm (Fig. 10a) and a soft loop whose transient is 'degraded by large vibrations' and which has "
+        "'robust stability problems' (Fig. 10b, Sec. IV-A). The transient vibrates at every value of the sweep (the "
+        "soft loop saturates motor 1 on the pi/2 step); what b_rel decides is whether the loops settle. In the model "
+        f"the stiff loop is stable and the soft one does not settle for b_rel from {window}: below, the stiff loop is "
+        "unstable too; above, the soft loop settles and would reject loads, unlike the paper's. The configured "
+        f"{chosen:g} Nm s/rad lies {'inside' if chosen in ok else 'outside'} that window (MODEL_NOTES' estimate: 1-2 "
+        "Nm s/rad). No value gives the paper's load threshold ('less than 1 Nm'): the soft loop's stability does not "
+        "depend on the load in the model (claim fig10-soft-threshold)."
+    )
+    blocks = [("h2", "Sensitivity: the relative (VSAM) damping"), ("p", text), ("table", table)]
+    if figure:
+        blocks.append(
+            (
+                "figure",
+                figure,
+                "Relative damping: a) least damping ratio under Eq. 13 (solid) and open-loop spring-mode damping "
+                "(dashed); b) simulated steady link oscillation in Fig. 10; c) the soft Fig. 10 runs.",
+            )
+        )
+    return blocks
+
+
+def _claims_table(claims: list[Claim]) -> Table:
+    rows = [[c.id, c.figure, c.paper, c.ours, "yes" if c.holds else "no", c.note] for c in claims]
+    bold = {(i, 4) for i, c in enumerate(claims) if not c.holds}
+    return Table("Claims of Section IV", ["claim", "figure", "paper", "ours", "holds", "note"], rows, emphasis=bold)
+
+
 def _table(claims: list[Claim]) -> str:
-    lines = ["| claim | figure | paper | ours | holds | note |", "|---|---|---|---|---|---|"]
-    for c in claims:
-        lines.append(f"| {c.id} | {c.figure} | {c.paper} | {c.ours} | {'yes' if c.holds else '**no**'} | {c.note} |")
-    return "\n".join(lines)
+    return _claims_table(claims).markdown()
 
 
-def reproduce(out: str | os.PathLike, *, progress: bool = True, simulator: Simulator | None = None) -> dict:
-    """Run everything, save runs (``out/runs/*.csv.gz`` + ``.json``), figures (``out/figN.png``),
-    the datasheet and ``out/report.md``. Returns ``{"claims", "report", "figures", "runs"}``."""
+_FIGURE_CAPTIONS = {
+    "fig5c_torque_components.png": "Fig. 5c: output torque and the part carried by the lateral force (model).",
+    "fig7_torque_stiffness.png": "Fig. 7: torque and stiffness over deflection, LDM (solid) against the paper's SDM (dashed).",
+    "fig8_motor2_load.png": "Fig. 8: disturbance torque on motor 2 and the static output torque.",
+    "fig9.png": "Fig. 9: gear-position PID (Eq. 12) under load, a) stiff, b) soft.",
+    "fig10.png": "Fig. 10: link-position PID (Eq. 13) under load, a) stiff, b) soft.",
+    "fig11.png": "Fig. 11: (1 - cos) trajectory tracking, soft / stiff at 0.1 / 1 Hz.",
+    "fig12.png": "Fig. 12: force control by the deflection PID (Eq. 14), regulation / tracking, soft / stiff.",
+    "fig13.png": "Fig. 13: stiffness modulation at equilibrium, 0.1 / 1 Hz.",
+    "fig14.png": "Fig. 14: 10 % stiffness modulation at a non-equilibrium position, stiff / soft.",
+    "fig15.png": "Fig. 15: energy of the stiffness modulation against the energy stored in the springs.",
+    "datasheet_families.png": "Datasheet: torque-deflection and stiffness-deflection families.",
+    "datasheet_energy.png": "Datasheet: energy to change stiffness per step, and power to hold it over deflection.",
+}
+
+
+def _md(blocks) -> str:
+    out = []
+    for b in blocks:
+        kind = b[0]
+        if kind in ("h1", "h2", "h3"):
+            out.append("#" * int(kind[1]) + " " + b[1])
+        elif kind == "p":
+            out.append(b[1])
+        elif kind == "table":
+            out.append(f"**{b[1].title}**\n\n{b[1].markdown()}")
+        elif kind == "figure":
+            name = os.path.basename(b[1])
+            out.append(f"![{name}]({name})\n\n*{b[2]}*")
+    return "\n\n".join(out) + "\n"
+
+
+def _inline_html(text: str) -> str:
+    import html
+    import re
+
+    t = html.escape(text)
+    t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
+    return re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", t)
+
+
+_CSS = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;line-height:1.4;color:#222}
+table{border-collapse:collapse;margin:0.5em 0 1.5em;font-size:0.85em}th,td{border:1px solid #bbb;padding:3px 6px;
+vertical-align:top;text-align:left}th{background:#eee}tr:nth-child(even) td{background:#fafafa}
+figure{margin:1em 0 2em}figure img{max-width:100%;border:1px solid #ddd}figcaption{font-size:0.9em;color:#444}
+.caption{font-size:0.85em;color:#444;margin-top:-1em}code{background:#f3f3f3;padding:0 3px}"""
+
+
+def _html(blocks, title: str) -> str:
+    import base64
+    import html
+
+    out = [
+        "<!DOCTYPE html>",
+        "<html lang='en'><head><meta charset='utf-8'>",
+        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>",
+    ]
+    for b in blocks:
+        kind = b[0]
+        if kind in ("h1", "h2", "h3"):
+            out.append(f"<{kind}>{_inline_html(b[1])}</{kind}>")
+        elif kind == "p":
+            out.append(f"<p>{_inline_html(b[1])}</p>")
+        elif kind == "table":
+            out.append(f"<h4>{html.escape(b[1].title)}</h4>\n{b[1].html()}")
+        elif kind == "figure":
+            name = os.path.basename(b[1])
+            with open(b[1], "rb") as f:
+                data = base64.b64encode(f.read()).decode("ascii")
+            out.append(
+                f"<figure><img src='data:image/png;base64,{data}' alt='{html.escape(name)}'>"
+                f"<figcaption>{_inline_html(b[2])} (<a href='{html.escape(name)}'>{html.escape(name)}</a>)</figcaption></figure>"
+            )
+    out.append("</body></html>")
+    return "\n".join(out) + "\n"
+
+
+def _write_csv(path: str, rows: list[dict], units: dict) -> str:
+    import csv
+
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([f"{k} [{u}]" if u else k for k, u in units.items()])
+        for r in rows:
+            w.writerow([repr(r[k]) if isinstance(r[k], float) else r[k] for k in units])
+    return path
+
+
+_SENSITIVITY_UNITS = {
+    "relative_damping": "Nm s/rad",
+    "soft_open_loop_damping": "1",
+    "stiff_open_loop_damping": "1",
+    "soft_closed_loop_damping": "1",
+    "stiff_closed_loop_damping": "1",
+    "soft_transient": "rad",
+    "soft_steady": "rad",
+    "stiff_steady": "rad",
+    "stiff_final_deviation": "rad",
+    "stiff_rejects": "",
+    "soft_limit_cycle": "",
+    "as_paper": "",
+}
+
+
+def reproduce(
+    out: str | os.PathLike,
+    *,
+    progress: bool = True,
+    simulator: Simulator | None = None,
+    sensitivity=SENSITIVITY_DAMPING,
+) -> dict:
+    """Run everything and write it into ``out``: the runs (``runs/*.csv.gz`` + ``.json``), Figs. 9-15
+    (``figN.png``), the mechanism figures (Figs. 5c, 7, 8), the datasheet (:func:`vssea.datasheet.write`),
+    the relative-damping sensitivity (``sensitivity_relative_damping.csv`` / ``.png``; ``sensitivity``:
+    the values, Nm s/rad, ``()`` to skip) and the report as ``report.md`` and ``report.html``
+    (self-contained: figures embedded as PNG, each linked to its file).
+
+    Returns ``{"claims", "report", "html", "figures", "runs", "datasheet", "sensitivity"}``.
+    """
     from . import datasheet as D
-    from .figures import write_experiment_figures
+    from .figures import relative_damping_figure, write_experiment_figures
+    from .mechanics import Vsam
+    from .plots import write_mechanics_figures
 
     out = os.fspath(out)
     os.makedirs(os.path.join(out, "runs"), exist_ok=True)
     sim = simulator or Simulator()
-    total = sum(len(e.panels()) for n, e in E.EXPERIMENTS.items() if n != "fig15") + len(SIDE_RUNS)
+    cfg = sim.config
+    total = sum(len(e.panels()) for n, e in E.EXPERIMENTS.items() if n != "fig15") + len(SIDE_RUNS) + len(sensitivity) + 1
     bar = _bar(total, progress)
     runs, side = run_all(sim, progress=lambda label: bar.update(1))
-    bar.close()
     saved = []
     for name, panels in runs.items():
         if name == "fig15":
@@ -379,38 +634,64 @@ def reproduce(out: str | os.PathLike, *, progress: bool = True, simulator: Simul
             saved.append(r.save(os.path.join(out, "runs", r.label.replace("/", "_")), compress=True)[1])
     for key, r in side.items():
         saved.append(r.save(os.path.join(out, "runs", key), compress=True)[1])
-    figures = write_experiment_figures(runs, out)
+    mechanism = write_mechanics_figures(Vsam(cfg), out, sim.map)
+    experiments = write_experiment_figures(runs, out)
     claims = evaluate_claims(runs, side)
-    sheet = D.datasheet(sim.config, simulator=sim)
+    sheet = D.datasheet(cfg, simulator=sim, runs=runs)
+    sheet_files = D.write(sheet, out, map=sim.map)
+    bar.update(1)
+    sens = relative_damping_sensitivity(cfg, sensitivity, progress=lambda label: bar.update(1), map=sim.map)
+    bar.close()
+    sens_fig = None
+    if sens:
+        _write_csv(os.path.join(out, "sensitivity_relative_damping.csv"), sens, _SENSITIVITY_UNITS)
+        sens_fig = relative_damping_figure(
+            sens, os.path.join(out, "sensitivity_relative_damping.png"), cfg["vsam.relative_damping"]
+        )
     held = sum(c.holds for c in claims)
-    text = "\n".join(
-        [
-            "# vssea: reproduction of Sariyildiz et al., Section IV",
-            "",
-            f"vssea {__version__}, the paper prototype configuration, the paper's gains; every number below is computed "
-            "from the runs in `runs/` (CSV + JSON sidecar, `vssea.results.Run.load`).",
-            "",
+    sheet_figs = [p for p in sheet_files if p.endswith(".png")]
+    tables = D.tables(sheet)
+    blocks = [
+        ("h1", "vssea: reproduction of Sariyildiz et al., Section IV"),
+        (
+            "p",
+            f"vssea {__version__}, the paper prototype configuration (`config show`), the paper's gains; every number below "
+            "is computed from the runs in `runs/` (CSV + JSON sidecar, `vssea.results.Run.load`) and the model. "
+            "The datasheet's data files are `datasheet_*.csv` (units in the column names) and `datasheet.json`.",
+        ),
+        (
+            "p",
             f"**{held} of {len(claims)} claims hold in the model.** Those that do not are explained in the note column and in "
             "`docs/dynamics.md` section 6.",
-            "",
-            "## Claims",
-            "",
-            _table(claims),
-            "",
-            "## Datasheet (Grioli et al. 2015) and the paper's Table I row",
-            "",
-            D.to_markdown(sheet),
-            "",
-            "## Figures",
-            "",
-            *[f"![{os.path.basename(p)}]({os.path.basename(p)})" for p in figures],
-            "",
-        ]
-    )
+        ),
+        ("h2", "Claims"),
+        ("table", _claims_table(claims)),
+        ("h2", "Datasheet (Grioli et al. 2015) and the paper's Table I row"),
+        *[("table", t) for t in tables],
+        *[("figure", p, _FIGURE_CAPTIONS[os.path.basename(p)]) for p in sheet_figs],
+    ]
+    if sens:
+        blocks += _sensitivity_blocks(sens, cfg["vsam.relative_damping"], sens_fig)
+    blocks += [("h2", "Figures: the mechanism (Section III)")]
+    blocks += [("figure", p, _FIGURE_CAPTIONS[os.path.basename(p)]) for p in mechanism]
+    blocks += [("h2", "Figures: the experiments (Section IV)")]
+    blocks += [("figure", p, _FIGURE_CAPTIONS[os.path.basename(p)]) for p in experiments]
     report = os.path.join(out, "report.md")
     with open(report, "w") as f:
-        f.write(text)
-    return {"claims": claims, "report": report, "figures": figures, "runs": saved}
+        f.write(_md(blocks))
+    page = os.path.join(out, "report.html")
+    with open(page, "w") as f:
+        f.write(_html(blocks, "vssea: reproduction of Sariyildiz et al."))
+    figures = mechanism + experiments + sheet_figs + ([sens_fig] if sens_fig else [])
+    return {
+        "claims": claims,
+        "report": report,
+        "html": page,
+        "figures": figures,
+        "runs": saved,
+        "datasheet": sheet_files,
+        "sensitivity": sens,
+    }
 
 
 class _NoBar:
