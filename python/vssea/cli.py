@@ -15,7 +15,19 @@ __all__ = ["main"]
 
 
 def _config(path: str | None) -> ActuatorConfig:
-    return ActuatorConfig.from_toml(path) if path else ActuatorConfig.paper_prototype()
+    if not path:
+        return ActuatorConfig.paper_prototype()
+    try:
+        return ActuatorConfig.from_toml(path)
+    except OSError as e:  # the core's message does not name the file
+        raise OSError(f"{path}: {e.strerror or e}") from None
+
+
+class _Parser(argparse.ArgumentParser):
+    """Argument errors in one line (with where to look), not a usage block."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _write_map(cfg: ActuatorConfig, out: str, nx: int = 256, nq: int = 256, plots: bool = True) -> str:
@@ -246,7 +258,7 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="vssea", description="Variable Stiffness Series Elastic Actuator toolkit")
+    p = _Parser(prog="vssea", description="Variable Stiffness Series Elastic Actuator toolkit")
     p.add_argument("--version", action="version", version=f"vssea {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
