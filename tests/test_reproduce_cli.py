@@ -1,11 +1,14 @@
 """`vssea run`, `vssea reproduce`, `vssea datasheet` as a user runs them (subprocess)."""
 
+import base64
 import json
 import subprocess
 import sys
+from html.parser import HTMLParser
 
 import matplotlib.image as mpimg
 import numpy as np
+import pandas as pd
 import pytest
 
 from vssea.results import Run
@@ -70,21 +73,89 @@ def test_help_on_new_commands():
     assert r.returncode == 0 and "fig15" in r.stdout
 
 
+class _Page(HTMLParser):
+    """The parts of report.html a reader sees: headings, tables (header and rows), images, links."""
+
+    def __init__(self):
+        super().__init__()
+        self.headings, self.tables, self.images, self.links = [], [], [], []
+        self._in, self._text, self._row = None, "", None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag in ("h1", "h2", "h4", "th", "td"):
+            self._in, self._text = tag, ""
+        elif tag == "table":
+            self.tables.append([])
+        elif tag == "tr":
+            self._row = []
+        elif tag == "img":
+            self.images.append((a.get("alt"), a.get("src", "")))
+        elif tag == "a":
+            self.links.append(a.get("href"))
+
+    def handle_endtag(self, tag):
+        if tag == self._in:
+            if tag in ("th", "td"):
+                self._row.append(self._text.strip())
+            else:
+                self.headings.append(self._text.strip())
+            self._in = None
+        elif tag == "tr":
+            self.tables[-1].append(self._row)
+
+    def handle_data(self, data):
+        if self._in:
+            self._text += data
+
+
 def test_reproduce_end_to_end(tmp_path):
     r = run("reproduce", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     assert "claims hold" in r.stdout and "does not hold: fig10-soft-threshold" in r.stdout
     report = (tmp_path / "report.md").read_text()
     assert "| fig11-stiff-fast |" in report and "**no**" in report and "| stiffness range |" in report
-    for n in range(9, 16):
-        assert f"![fig{n}.png](fig{n}.png)" in report
-        _figure_has_data(tmp_path / f"fig{n}.png")
+    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
+    mechanism = ["fig5c_torque_components.png", "fig7_torque_stiffness.png", "fig8_motor2_load.png"]
+    extra = ["datasheet_families.png", "datasheet_energy.png", "sensitivity_relative_damping.png"]
+    assert set(pngs) == {f"fig{n}.png" for n in range(9, 16)} | set(mechanism) | set(extra)
+    for name in pngs:
+        assert f"![{name}]({name})" in report
+        _figure_has_data(tmp_path / name)
+    # The HTML report: self-contained (every figure embedded), each linked to its file, with the
+    # claims table (one row per claim; the reason next to each that does not hold), Table I and the
+    # sensitivity section.
+    page = _Page()
+    page.feed((tmp_path / "report.html").read_text())
+    embedded = {alt: src for alt, src in page.images}
+    assert set(embedded) == set(pngs)
+    for name in pngs:
+        assert embedded[name].startswith("data:image/png;base64,")
+        assert base64.b64decode(embedded[name].split(",", 1)[1]) == (tmp_path / name).read_bytes()
+        assert name in page.links
+    claims = next(t for t in page.tables if t[0][:5] == ["claim", "figure", "paper", "ours", "holds"])
+    n_claims = int(r.stdout.split(" of ")[1].split()[0])
+    assert len(claims) - 1 == n_claims
+    for row in claims[1:]:
+        assert row[4] in ("yes", "no") and row[2] and row[3]
+        if row[4] == "no":
+            assert len(row[5]) > 20, row  # the reason
+    table_i = next(t for t in page.tables if t[0][0] == "Table I column")
+    assert ["stiffness range", "20 - 1000 Nm/rad", "21.0 - 984.6 Nm/rad"] == table_i[3][:3]
+    assert "Sensitivity: the relative (VSAM) damping" in page.headings
+    sens = next(t for t in page.tables if t[0][0] == "b_rel [Nm s/rad]")
+    assert any("(configured)" in row[0] for row in sens[1:])
+    # Data files of the datasheet and the sensitivity parse, with units in the column names.
+    assert "torque [Nm]" in pd.read_csv(tmp_path / "datasheet_torque_deflection.csv").columns
+    assert "relative_damping [Nm s/rad]" in pd.read_csv(tmp_path / "sensitivity_relative_damping.csv").columns
+    assert json.loads((tmp_path / "datasheet.json").read_text())["format"] == "vssea-datasheet"
     sidecars = sorted((tmp_path / "runs").glob("*.json"))
     assert len(sidecars) == 16 + 6  # every panel of Figs. 9-14 and the side runs
     for side in sidecars:
         meta = json.loads(side.read_text())
         assert meta["format"] == "vssea-run"
     assert Run.load(tmp_path / "runs" / "fig14_soft.json").experiment == "fig14"
+    assert (tmp_path / "torque_map.vsmap").exists() and (tmp_path / "summary.md").exists()
     assert "vssea reproduce" in r.stderr  # the progress bar
 
 
@@ -93,3 +164,31 @@ def test_datasheet_command(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "| stiffness range | 20 - 1000 Nm/rad |" in r.stdout
     assert "| Table I column |" in (tmp_path / "datasheet.md").read_text()
+    for name in ("datasheet_torque_deflection.csv", "datasheet_stiffness_deflection.csv", "datasheet_per_stiffness.csv"):
+        df = pd.read_csv(tmp_path / name)
+        assert len(df) > 0 and all("[" in c for c in df.columns if c != "limited_by"), name
+        assert f"- wrote {tmp_path / name}" in r.stdout
+    steps = pd.read_csv(tmp_path / "datasheet_stiffness_change.csv", keep_default_na=False)
+    assert (steps["energy_up [J]"] > 0).all() and set(steps["at"]) == {"equilibrium", "deflection"}
+    for name in ("datasheet_families.png", "datasheet_energy.png"):
+        _figure_has_data(tmp_path / name)
+    quiet = tmp_path / "no_plots"
+    r = run("datasheet", "--out", str(quiet), "--no-plots")
+    assert r.returncode == 0, r.stderr
+    assert not list(quiet.glob("*.png")) and (quiet / "datasheet.json").exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["datasheet", "--bogus"], "unrecognized arguments: --bogus"),
+        (["reproduce", "--out"], "expected one argument"),
+        (["datasheet", "--config", "/nonexistent/vssea.toml"], "/nonexistent/vssea.toml"),
+        (["reproduce", "--config", "/nonexistent/vssea.toml", "--out", "unused"], "/nonexistent/vssea.toml"),
+    ],
+)
+def test_bad_datasheet_and_reproduce_arguments_give_one_line(args, message, tmp_path):
+    r = run(*args, cwd=tmp_path)
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and r.stderr.strip().count("\n") == 0
+    assert not (tmp_path / "unused").exists()
