@@ -116,22 +116,24 @@ pub struct MapView<'a> {
     last_q: u32,
 }
 
-/// Coefficients of one cell: one block of 256 bytes, the torque in the first two cache lines
-/// and the axial force in the last two (so a torque-only lookup, [`MapView::torque_stiffness`],
-/// touches one aligned 128-byte pair). In local coordinates `(tx, tq)` in [0, 1]^2, `t[i][j]`
-/// multiplies `tx^i tq^j` in the torque and `a[i][j]` in the axial force. Exception: the first
-/// q-cell uses the even basis `{tq^2, tq^4}` for the axial force (no `tq`, `tq^3` terms), and
-/// there `a[i][3]` multiplies `tx^i tq^4`.
+/// Coefficients of one cell: one aligned block of 256 bytes. In local coordinates `(tx, tq)`
+/// in [0, 1]^2, `ta[i][j] = [t, a]` holds the coefficients of `tx^i tq^j` in the torque (`t`)
+/// and in the axial force (`a`). Exception: the first q-cell uses the even basis
+/// `{tq^2, tq^4}` for the axial force (no `tq`, `tq^3` terms), and there `ta[i][3][1]`
+/// multiplies `tx^i tq^4`.
 ///
 /// The layout serves the lookup's evaluation order: first reduce along x (independent cubics in
-/// `tx`, one row per power of `tx`), then the q polynomials.
+/// `tx`, one row per power of `tx`), then the q polynomials; torque and axial force side by side,
+/// so both channels are one two-lane (SSE2) evaluation with no shuffles, bit for bit the scalar
+/// formulas. Measured with callgrind on `examples/cg_loop.rs` against separate torque and axial
+/// blocks (whose coefficients the compiler paired with unpack instructions): 178 -> 120
+/// instructions per plant lookup, 13,199 -> 10,992 per closed-loop millisecond.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(128))]
 pub struct Cell2 {
-    /// Torque coefficients of `tx^i tq^j`.
-    pub t: [[f64; 4]; 4],
-    /// Axial-force coefficients of `tx^i tq^j` (`tq^4` in slot 3 of the first q-cell).
-    pub a: [[f64; 4]; 4],
+    /// `[torque, axial force]` coefficients of `tx^i tq^j` (`tq^4` for the axial force in slot
+    /// 3 of the first q-cell).
+    pub ta: [[[f64; 2]; 4]; 4],
 }
 
 /// `2^52`: adding it to a float in `[0, 2^51)` rounds that to an integer held in the low
@@ -156,12 +158,20 @@ fn split(f: f64, last: u32) -> (usize, f64) {
 /// four independent cubics in Estrin's scheme (pairs, then the squared variable: Horner's
 /// operation count, half its dependency chain).
 #[inline(always)]
-fn reduce_x(rows: &[[f64; 4]; 4], tx: f64, tx2: f64) -> [f64; 4] {
-    let mut p = [0.0; 4];
+fn reduce_x(rows: &[[[f64; 2]; 4]; 4], tx: f64, tx2: f64) -> [[f64; 2]; 4] {
+    let mut p = [[0.0; 2]; 4];
     for (k, pk) in p.iter_mut().enumerate() {
-        *pk = (rows[3][k] * tx + rows[2][k]) * tx2 + (rows[1][k] * tx + rows[0][k]);
+        for (l, v) in pk.iter_mut().enumerate() {
+            *v = (rows[3][k][l] * tx + rows[2][k][l]) * tx2 + (rows[1][k][l] * tx + rows[0][k][l]);
+        }
     }
     p
+}
+
+/// Lane `l` of a reduced pair row: `0` the torque, `1` the axial force.
+#[inline(always)]
+fn lane(p: &[[f64; 2]; 4], l: usize) -> [f64; 4] {
+    [p[0][l], p[1][l], p[2][l], p[3][l]]
 }
 
 /// Torque value and d/dtq from the reduced torque row `p` at `tq` (`tq2 = tq^2`).
@@ -439,7 +449,8 @@ impl<'a> MapView<'a> {
     fn torque_at(&self, c: &Cell) -> (f64, f64) {
         match self.cell2(c) {
             Some(cc) => {
-                let (t, k) = torque_q(&reduce_x(&cc.t, c.tx, c.tx * c.tx), c.tq, c.tq * c.tq);
+                let p = reduce_x(&cc.ta, c.tx, c.tx * c.tx);
+                let (t, k) = torque_q(&lane(&p, 0), c.tq, c.tq * c.tq);
                 (t, k * self.inv_hq)
             }
             None => self.eval(self.torque, c, &self.basis(c, false)),
@@ -472,10 +483,15 @@ impl<'a> MapView<'a> {
                 let (tx, tq) = (c.tx, c.tq);
                 let (tx2, tq2) = (tx * tx, tq * tq);
                 let first = c.j == 0;
-                let pt = reduce_x(&cc.t, tx, tx2);
-                let pa = reduce_x(&cc.a, tx, tx2);
-                let t = (pt[3] * tq + pt[2]) * tq2 + (pt[1] * tq + pt[0]);
-                let a = axial_q(&pa, tq, tq2, first);
+                let p = reduce_x(&cc.ta, tx, tx2);
+                // Both channels in lanes: `(p3 top + p2) tq^2 + (p1 tq + p0)` with `top = tq`,
+                // or `tq^2` for the axial force in the first q-cell (what `axial_q` computes).
+                let top = [tq, if first { tq2 } else { tq }];
+                let v: [f64; 2] = core::array::from_fn(|l| {
+                    (p[3][l] * top[l] + p[2][l]) * tq2 + (p[1][l] * tq + p[0][l])
+                });
+                let (t, a) = (v[0], v[1]);
+                let (pt, pa) = (lane(&p, 0), lane(&p, 1));
                 if c.beyond != 0.0 {
                     let (_, k) = torque_q(&pt, tq, tq2);
                     let ad = axial_dq(&pa, tq, tq2, first) * self.inv_hq;
@@ -503,7 +519,7 @@ impl<'a> MapView<'a> {
         let (a, ad) = match self.cell2(&c) {
             Some(cc) => {
                 let (tq, tq2) = (c.tq, c.tq * c.tq);
-                let pa = reduce_x(&cc.a, c.tx, c.tx * c.tx);
+                let pa = lane(&reduce_x(&cc.ta, c.tx, c.tx * c.tx), 1);
                 let first = c.j == 0;
                 let ad = if c.beyond != 0.0 {
                     axial_dq(&pa, tq, tq2, first) * self.inv_hq
@@ -730,16 +746,16 @@ impl TorqueMap {
                 let t = patch(&torque, &grid, i, j, false);
                 let a = patch(&axial, &grid, i, j, true);
                 let mut c = Cell2 {
-                    t: [[0.0; 4]; 4],
-                    a: [[0.0; 4]; 4],
+                    ta: [[[0.0; 2]; 4]; 4],
                 };
                 for ix in 0..4 {
-                    c.t[ix].copy_from_slice(&t[ix][..4]);
-                    c.a[ix].copy_from_slice(&a[ix][..4]);
+                    for jq in 0..4 {
+                        c.ta[ix][jq] = [t[ix][jq], a[ix][jq]];
+                    }
                     if j == 0 {
                         // Even basis: only tq^2 and tq^4 (EVEN_POLY), so the tq^3 slot is free.
                         debug_assert!(a[ix][1] == 0.0 && a[ix][3] == 0.0);
-                        c.a[ix][3] = a[ix][4];
+                        c.ta[ix][3][1] = a[ix][4];
                     } else {
                         debug_assert!(a[ix][4] == 0.0);
                     }

@@ -1,0 +1,137 @@
+//! Instruction-count harness (callgrind) for the closed loop: `N` closed-loop milliseconds
+//! (sensors -> controller -> 10 RK4 substeps with map lookups), set up like
+//! `benches/control.rs`. Run twice with different `N` and take the difference per tick:
+//!
+//! ```text
+//! cargo build --release --example cg_loop
+//! valgrind --tool=callgrind target/release/examples/cg_loop 1000
+//! valgrind --tool=callgrind target/release/examples/cg_loop 11000
+//! ```
+//! A second argument `sim` runs `sim::run_into` (every channel recorded) instead.
+use vssea_core::control::{ActuatorController, ControllerConfig, Mode, References};
+use vssea_core::dynamics::{Plant, PlantOptions, State};
+use vssea_core::hardware::{Hardware, SimulatedHardware};
+use vssea_core::map::{BuildOptions, TorqueMap};
+use vssea_core::profile::{Profile, Sample};
+use vssea_core::sensors::{SensorModel, SensorOptions};
+use vssea_core::ActuatorConfig;
+
+const DT: f64 = 1e-3;
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let n: u64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(10000);
+    let mode = args.next().unwrap_or_default();
+    let sim = mode == "sim";
+    let cfg = ActuatorConfig::paper_prototype();
+    let map = TorqueMap::build(&cfg, BuildOptions::default()).unwrap();
+    if mode == "lookups" {
+        lookups(&map);
+        return;
+    }
+    if mode == "probe" {
+        println!("{:?}", torque_axial_probe(&map.view(), 0.05, 0.1));
+        return;
+    }
+    let load = Profile::Sine {
+        offset: 3.0,
+        amplitude: 2.0,
+        frequency: 0.7,
+        phase: 0.0,
+        start: 0.0,
+        cycles: f64::INFINITY,
+    };
+    let r = Profile::OneMinusCos {
+        offset: 0.0,
+        amplitude: 0.5,
+        frequency: 0.5,
+        start: 0.0,
+        cycles: f64::INFINITY,
+    };
+    if sim {
+        let mut sc = vssea_core::sim::Scenario::new(&cfg, Mode::LinkPosition, n as f64 * DT);
+        sc.reference = r;
+        sc.load = load;
+        let mut buf = vec![0.0; sc.buffer_len()];
+        let s = vssea_core::sim::run_into(&cfg, Some(map.view()), &sc, &mut buf).unwrap();
+        println!("{:?}", s.final_state.q_l);
+        return;
+    }
+    // `linear`: a linear spring instead of the map (isolates the map's share).
+    let opts = if mode == "linear" {
+        PlantOptions {
+            spring: vssea_core::dynamics::SpringModel::Linear { stiffness: 120.0 },
+            ..PlantOptions::default()
+        }
+    } else {
+        PlantOptions::default()
+    };
+    let mut plant = Plant::new(&cfg, Some(map.view()), &opts, None, DT, 10).unwrap();
+    plant.set_state(State::at_rest(&cfg, 0.0, 0.0, 0.05));
+    let sensors = SensorModel::new(&cfg, &SensorOptions::default(), DT).unwrap();
+    let mut hw = SimulatedHardware::new(plant, sensors, load);
+    let mut ctl =
+        ActuatorController::new(&cfg, &ControllerConfig::paper(&cfg, Mode::LinkPosition), DT)
+            .unwrap();
+    // Timed in chunks of 5000 ticks; the fastest chunk is the least disturbed (shared machine).
+    let mut best = f64::INFINITY;
+    let mut k = 0u64;
+    while k < n {
+        let t0 = std::time::Instant::now();
+        let end = (k + 5000).min(n);
+        while k < end {
+            let s = hw.read();
+            let refs = References {
+                motor1: r.at(k, DT),
+                motor2: Sample {
+                    value: 120.0,
+                    rate: 0.0,
+                },
+            };
+            let (cmd, _) = ctl.update(&s, &refs);
+            hw.write(&cmd);
+            k += 1;
+        }
+        best = best.min(t0.elapsed().as_nanos() as f64 / 5000.0);
+    }
+    println!(
+        "{:?} (fastest chunk: {best:.1} ns per closed-loop ms)",
+        hw.plant().state().q_l
+    );
+}
+
+/// For reading the lookup's machine code (`objdump -d`).
+#[inline(never)]
+pub fn torque_axial_probe(m: &vssea_core::map::MapView<'_>, x: f64, q: f64) -> (f64, f64, bool) {
+    m.torque_axial(x, q)
+}
+
+/// Map lookups along the trajectory of `benches/mechanics.rs` (fastest of 50 chunks of 4096).
+fn lookups(map: &TorqueMap) {
+    use std::hint::black_box;
+    let view = map.view();
+    let (lo, hi) = (map.grid().x_min, map.grid().x_max);
+    let traj: Vec<(f64, f64)> = (0..4096)
+        .map(|k| {
+            let t = k as f64 * 1e-4;
+            let w = core::f64::consts::TAU;
+            let x = lo + (hi - lo) * (0.5 + 0.45 * (w * 0.5 * t).sin());
+            (x, 0.35 * (w * 2.0 * t).sin())
+        })
+        .collect();
+    let time = |f: &dyn Fn(f64, f64) -> f64| {
+        let mut best = f64::INFINITY;
+        for _ in 0..200 {
+            let t0 = std::time::Instant::now();
+            for &(x, q) in &traj {
+                black_box(f(black_box(x), black_box(q)));
+            }
+            best = best.min(t0.elapsed().as_nanos() as f64 / traj.len() as f64);
+        }
+        best
+    };
+    let a = time(&|x, q| view.lookup(x, q).torque);
+    let b = time(&|x, q| view.torque_stiffness(x, q).1);
+    let c = time(&|x, q| view.torque_axial(x, q).1);
+    println!("trajectory lookups, fastest chunk: lookup {a:.1} ns, torque_stiffness {b:.1} ns, torque_axial {c:.1} ns");
+}
