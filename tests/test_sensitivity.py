@@ -42,6 +42,16 @@ def test_loop_damping_of_known_systems():
     assert A.loop_damping(1 / ((s + 1) * (s + 2)))["damping_ratio"] == 1.0
 
 
+@pytest.mark.parametrize("loop", ["gear_position", "link_position", "deflection"])
+@pytest.mark.parametrize("k0", [21.0, 985.0])
+def test_numpy_closed_loop_poles_equal_python_control(config, torque_map, loop, k0):
+    plant = A.linearize(config, k0, 0.0, torque_map)
+    ours = np.sort_complex(A.closed_loop_poles(plant.A, plant.B, plant.C, loop))
+    ref = np.sort_complex(np.asarray(control.poles(A.closed_loop(plant, loop)), dtype=complex))
+    np.testing.assert_allclose(ours, ref, rtol=1e-6, atol=1e-6)  # the deflection loop leaves a pole at ~0 (rigid body)
+    assert A.loop_damping(ours) == pytest.approx(A.loop_damping(A.closed_loop(plant, loop)), rel=1e-6, abs=1e-6)
+
+
 def test_eq13_negative_damping_is_kd_jl_over_jg(config, torque_map):
     rows = A.damping_sweep(config, (0.5, 1.0, 1.5, 2.0, 3.0), (21.0, 985.0), torque_map)
     for k0 in (21.0, 985.0):

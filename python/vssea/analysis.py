@@ -38,6 +38,7 @@ __all__ = [
     "StepMetrics",
     "TrackingError",
     "closed_loop",
+    "closed_loop_poles",
     "damping_sweep",
     "disturbance_rejection",
     "force_tracking_error",
@@ -246,6 +247,14 @@ def linearize(config: ActuatorConfig | None = None, stiffness: float = 985.0, de
     """
     import control
 
+    a, b, c, d = _plant_matrices(config, stiffness, deflection, map)
+    return control.ss(
+        a, b, c, d, states=["q_g", "w_g", "q_l", "w_l"], inputs=["tau_m", "tau_l"], outputs=["q_g", "q_l", "deflection", "tau_s"]
+    )
+
+
+def _plant_matrices(config, stiffness, deflection, map):
+    """``A, B, C, D`` of :func:`linearize` as numpy arrays (no python-control needed)."""
     from .mechanics import TorqueMap
 
     cfg = config if config is not None else ActuatorConfig.paper_prototype()
@@ -266,10 +275,33 @@ def linearize(config: ActuatorConfig | None = None, stiffness: float = 985.0, de
     )
     b = np.array([[0.0, 0.0], [1.0 / jg, 0.0], [0.0, 0.0], [0.0, -1.0 / jl]])
     c = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0], [-1.0, 0, 1.0, 0], [-k, -br, k, br]])
-    d = np.zeros((4, 2))
-    return control.ss(
-        a, b, c, d, states=["q_g", "w_g", "q_l", "w_l"], inputs=["tau_m", "tau_l"], outputs=["q_g", "q_l", "deflection", "tau_s"]
-    )
+    return a, b, c, np.zeros((4, 2))
+
+
+_LOOP_OUTPUT = {"gear_position": 0, "link_position": 1, "deflection": 2}
+
+
+def closed_loop_poles(a, b, c, loop: str = "link_position", gains=None, velocity_cutoff: float = 50.0) -> np.ndarray:
+    """Poles (1/s) of :func:`closed_loop` from the plant matrices alone (numpy; ``a, b, c`` as
+    :func:`linearize` orders them): the PID's integral and derivative-filter states appended to the
+    plant's, ``u = Kp e + Ki z + Kd (e - w) / tf`` with ``e = -y``, ``z' = e``, ``w' = (e - w) / tf``
+    (and ``tau_m = -u`` for the deflection loop, as :func:`closed_loop`)."""
+    if loop not in PAPER_GAINS:
+        raise ScenarioError(f"closed_loop_poles: loop {loop!r} is not one of {', '.join(PAPER_GAINS)}")
+    kp, ki, kd = gains if gains is not None else PAPER_GAINS[loop]
+    tf = 1.0 / (2 * math.pi * velocity_cutoff)
+    sgn = -1.0 if loop == "deflection" else 1.0
+    bu = sgn * np.asarray(b)[:, :1]
+    cy = np.asarray(c)[_LOOP_OUTPUT[loop] : _LOOP_OUTPUT[loop] + 1, :]
+    n = np.asarray(a).shape[0]
+    acl = np.zeros((n + 2, n + 2))
+    acl[:n, :n] = np.asarray(a) - (kp + kd / tf) * bu @ cy
+    acl[:n, n] = ki * bu[:, 0]
+    acl[:n, n + 1] = -kd / tf * bu[:, 0]
+    acl[n, :n] = -cy[0]
+    acl[n + 1, :n] = -cy[0] / tf
+    acl[n + 1, n + 1] = -1.0 / tf
+    return np.linalg.eigvals(acl)
 
 
 def closed_loop(plant, loop: str = "link_position", gains=None, velocity_cutoff: float = 50.0):
@@ -342,26 +374,30 @@ def stiffness_sweep(config: ActuatorConfig | None = None, stiffnesses=None, map=
 
 
 def spring_mode(plant) -> tuple[float, float]:
-    """Natural frequency (Hz) and damping ratio of the spring mode of a :func:`linearize` plant.
+    """Natural frequency (Hz) and damping ratio of the spring mode of a :func:`linearize` plant (or its ``A``).
 
     The plant has a free rigid-body mode (a pole at 0 and a slow one set by the absolute viscous
     terms) and the spring mode; the spring mode is the remaining pole pair ``p1, p2``, complex or
     (overdamped) real: ``w_n = sqrt(p1 p2)``, ``zeta = -(p1 + p2) / (2 w_n)`` (> 1 when overdamped).
     """
-    poles = np.linalg.eigvals(np.asarray(plant.A))
+    poles = np.linalg.eigvals(np.asarray(getattr(plant, "A", plant)))
     pair = poles[np.argsort(np.abs(poles))][2:]
     wn = math.sqrt(abs(float(np.real(pair[0] * pair[1]))))
     return wn / (2 * math.pi), float(-np.real(pair[0] + pair[1]) / (2 * wn))
 
 
 def loop_damping(closed) -> dict:
-    """The least damped pole of a closed loop (:func:`closed_loop`): ``damping_ratio`` (``-Re p / |p|``
+    """The least damped pole of a closed loop (:func:`closed_loop`, or an array of its poles such as
+    :func:`closed_loop_poles` returns): ``damping_ratio`` (``-Re p / |p|``
     of the least damped complex pole; -1 if a real pole is unstable, 1 if all poles are real and
     stable), ``frequency`` (Hz, ``|p|`` of that pole; 0 for a real one), ``max_real_part`` (1/s) and
-    ``stable``."""
-    import control
+    ``stable`` (no pole right of the imaginary axis by more than round-off, 1e-9 of the largest)."""
+    if isinstance(closed, np.ndarray):
+        poles = closed.astype(complex)
+    else:
+        import control
 
-    poles = np.asarray(control.poles(closed), dtype=complex)
+        poles = np.asarray(control.poles(closed), dtype=complex)
     cplx = poles[np.abs(poles.imag) > 1e-9 * np.maximum(1.0, np.abs(poles))]
     real = poles[np.abs(poles.imag) <= 1e-9 * np.maximum(1.0, np.abs(poles))]
     zeta, freq = 1.0, 0.0
@@ -369,10 +405,13 @@ def loop_damping(closed) -> dict:
         z = -cplx.real / np.abs(cplx)
         i = int(np.argmin(z))
         zeta, freq = float(z[i]), float(np.abs(cplx[i]) / (2 * math.pi))
-    if real.size and float(real.real.max()) > 0:
+    # A pole within round-off of the imaginary axis is marginal, not unstable (the deflection loop
+    # leaves the link's rigid-body pole at 0).
+    tol = 1e-9 * max(1.0, float(np.abs(poles).max()))
+    if real.size and float(real.real.max()) > tol:
         zeta, freq = -1.0, 0.0
     mr = float(poles.real.max())
-    return {"damping_ratio": zeta, "frequency": freq, "max_real_part": mr, "stable": mr < 0}
+    return {"damping_ratio": zeta, "frequency": freq, "max_real_part": mr, "stable": mr <= tol}
 
 
 def damping_sweep(
@@ -389,7 +428,8 @@ def damping_sweep(
     One row per ``(b_rel, stiffness)``: ``relative_damping`` (Nm s/rad), ``stiffness`` (Nm/rad,
     zero deflection), ``natural_frequency`` (Hz) and ``open_loop_damping`` of the spring mode
     (:func:`spring_mode`), ``closed_loop_damping``, ``closed_loop_frequency`` (Hz), ``stable``
-    (:func:`loop_damping` of :func:`closed_loop`). The 1 ms sampling is not modelled.
+    (:func:`loop_damping` of :func:`closed_loop_poles`, the poles of :func:`closed_loop` without
+    importing python-control). The 1 ms sampling is not modelled.
     """
     from .mechanics import TorqueMap
 
@@ -399,9 +439,9 @@ def damping_sweep(
     for b in relative_damping:
         c = cfg.replace({"vsam.relative_damping": float(b)})
         for k0 in stiffnesses:
-            plant = linearize(c, float(k0), 0.0, m)
-            fn, zeta = spring_mode(plant)
-            cl = loop_damping(closed_loop(plant, loop))
+            a, b_, c_, _ = _plant_matrices(c, float(k0), 0.0, m)
+            fn, zeta = spring_mode(a)
+            cl = loop_damping(closed_loop_poles(a, b_, c_, loop))
             rows.append(
                 {
                     "relative_damping": float(b),

@@ -199,7 +199,8 @@ class Run:
             buf.write(",".join(map(repr, row)) + "\n")
         payload = buf.getvalue().encode("ascii")
         if compress:
-            payload = gzip.compress(payload, compresslevel=6, mtime=0)
+            # Level 1: ~5x faster than 6 for ~12 % more bytes (vssea reproduce writes 22 runs).
+            payload = gzip.compress(payload, compresslevel=1, mtime=0)
         data_path = base + (".csv.gz" if compress else ".csv")
         meta = self.metadata()
         meta.update(
