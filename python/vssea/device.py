@@ -1,9 +1,30 @@
-"""Devices: the emulator of the simulated actuator behind the wire protocol, and (below) the
-real-time runner that drives a backend with the same controllers and experiment descriptions
-as :class:`vssea.Simulator`.
+"""Devices: the real-time runner that drives an actuator with the same controllers and the same
+experiment descriptions as :class:`vssea.Simulator`, and the emulator of the simulated actuator
+behind the wire protocol.
 
-The loops run in Rust with the GIL released (``crates/vssea-py/src/device.rs`` binds
-``vssea_core::udp`` and ``vssea_core::runner``). The protocol is in ``docs/protocol.md``.
+A :class:`Device` *is* a :class:`~vssea.Simulator` whose :meth:`~Device.run_spec` drives a
+backend in real time instead of simulating, so :meth:`~vssea.Simulator.run`,
+:meth:`~vssea.Simulator.experiment` and ``vssea.experiments.run(..., simulator=device)`` run
+unchanged on a device::
+
+    dev = vssea.device.connect("127.0.0.1:5005")          # or Device("sim"), Device(my_driver)
+    dev.calibrate()                                       # guided; says why it fails
+    r = dev.experiment("fig10_stiff", duration=10.0)      # same call as on a Simulator
+    r["meas_q_l"], r["period"], r.timing["period"]["p99.9"], r.faults
+
+Backends: ``"sim"`` (the simulated actuator of the scenario, in process, paced in real time
+or free-running in virtual time), a UDP device (:func:`connect`; ``vssea emulate`` or a real
+box, ``docs/protocol.md``) and a **user driver**: any object with the methods of
+:class:`Driver`, called once per tick from the Rust loop on preallocated numpy buffers.
+
+The loop runs in Rust in its own thread with the GIL released (``crates/vssea-py/src/device.rs``
+binds ``vssea_core::runner``); the calling thread wakes every ``telemetry_interval`` s to hand
+blocks of rows to the telemetry callback and to notice Ctrl-C. Every exit (completed, Ctrl-C,
+an exception in the callback or the driver, a safety fault, a lost link) ends with the backend's
+safe stop (zero current, drivers disabled) and keeps the log: a normal end returns a
+:class:`DeviceResult`; Ctrl-C raises :class:`RunInterrupted` and an exception raises
+:class:`RunAborted`, both carrying the result in ``.result`` after saving it (``log_dir``).
+
 SI units and radians; times in s unless a name ends in ``_us`` (µs) or ``_ms`` (ms).
 """
 
@@ -11,12 +32,49 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+import os
+import queue
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
 
 from . import _core
 from .simulation import ScenarioError, Simulator, _encode
 
-__all__ = ["Emulator", "world_spec"]
+__all__ = [
+    "RUN_CHANNELS",
+    "SAFETY_FAULTS",
+    "Device",
+    "DeviceResult",
+    "Driver",
+    "Emulator",
+    "FaultEvent",
+    "RunAborted",
+    "RunInterrupted",
+    "RunStream",
+    "connect",
+    "default_limits",
+    "simulated_driver",
+    "experiment_spec",
+    "world_spec",
+]
+
+#: Every run-log channel, in row order: ``(name, unit, description)``. Names shared with
+#: :data:`vssea.CHANNELS` mean the same thing (``meas_q_l``, ``ref``, ``error``, ``tau_m``, ...).
+RUN_CHANNELS: tuple[tuple[str, str, str], ...] = tuple(tuple(c) for c in _core.RUN_CHANNELS)
+#: Host safety faults: ``(code, name, description)``; the ``safety_fault`` channel holds the code.
+SAFETY_FAULTS: tuple[tuple[int, str, str], ...] = tuple(tuple(f) for f in _core.SAFETY_FAULTS)
+_UNITS = {n: u for n, u, _ in RUN_CHANNELS}
+_DOCS = {n: d for n, _, d in RUN_CHANNELS}
+_FAULT_NAME = {c: n for c, n, _ in SAFETY_FAULTS}
+_FAULT_DOC = {c: d for c, _, d in SAFETY_FAULTS}
+_INDEX = {n: i for i, (n, _, _) in enumerate(RUN_CHANNELS)}
 
 
 def world_spec(simulator: Simulator, experiment: str | None = None, spec: Mapping | None = None, **overrides) -> dict:
@@ -118,3 +176,470 @@ class Emulator:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# The runner
+
+
+@runtime_checkable
+class Driver(Protocol):
+    """A user's hardware driver, called once per control tick from the Rust loop.
+
+    The buffers are preallocated numpy arrays, the same objects every tick; fill or read them in
+    place and do not keep references to them past the call. The GIL is held during each call
+    only; the loop's timing includes the call (the ``read_io`` and ``write_io`` channels).
+    """
+
+    def read(self, counts: np.ndarray, currents: np.ndarray) -> int | None:
+        """Sample the sensors: write the raw encoder counts (int64[3]: motor-1 shaft after x4
+        decoding, link, motor-2 shaft) into ``counts`` and the measured currents (float64[2], wire
+        A; taken at f32 precision, as on the wire) into ``currents``. Return the device status
+        bits (:data:`vssea.protocol.DEVICE_STATUS_BITS`: ``enabled`` must be set while the drivers
+        apply set-points) or None when the hardware has no status (the drivers then count as
+        following the enable flag). An exception stops the run safely with the ``driver_error``
+        fault."""
+        ...
+
+    def write(self, currents: np.ndarray, enable: bool) -> None:
+        """Apply current set-points (float64[2], wire A, motors 1 and 2) with the drivers enabled,
+        or zero current with the drivers disabled (``enable`` False; ``currents`` then zero).
+        Optional methods: ``prepare()`` (once, before the clock starts) and ``safe_stop()``
+        (zero current, disabled; default: ``write([0, 0], False)``)."""
+        ...
+
+
+def default_limits(config: _core.ActuatorConfig | None = None, dt: float = 1e-3) -> dict:
+    """The host safety limits of ``config`` at control period ``dt`` (s): ``max_deflection`` rad,
+    ``max_link_speed`` rad/s, ``max_current`` [A, A], ``measured_current_tolerance`` (fraction),
+    ``roller_min`` / ``roller_max`` m, ``max_encoder_jump`` [counts per tick x 3],
+    ``max_missed_reads`` (consecutive stale readings before ``link_lost``)."""
+    cfg = config if config is not None else _core.ActuatorConfig.paper_prototype()
+    return json.loads(_core.default_limits(cfg, dt))
+
+
+@dataclass(frozen=True)
+class FaultEvent:
+    """One entry of a run's fault log."""
+
+    tick: int
+    """Control tick of the event (``t = tick * dt``)."""
+    t: float
+    """Its scheduled time, s."""
+    kind: str
+    """``"safety"`` (host limit -> safe stop), ``"control"`` (a controller or driver-limit flag;
+    first tick of each run of ticks it was set), ``"backend"`` (the link or the driver failed),
+    ``"stop"`` (Ctrl-C or an exception)."""
+    name: str
+    """Stable name (``deflection_limit``, ``link_lost``, ``current_limit_m1``, ``driver_error``, ...)."""
+    reason: str
+    """Plain-words reason with values and limits where known."""
+    ticks: int = 1
+    """For ``"control"`` events: ticks the flag stayed set from :attr:`tick` on."""
+
+
+@dataclass(frozen=True, eq=False)
+class DeviceResult:
+    """One run on a backend: every executed or missed tick of the run log, the summary, the
+    timing and the fault log. Channels are :data:`RUN_CHANNELS`, cut to the rows scheduled."""
+
+    data: np.ndarray
+    """Channel-major log, shape ``(len(RUN_CHANNELS), rows)``."""
+    channels: dict[str, np.ndarray]
+    """Channel name -> its row of :attr:`data`."""
+    summary: dict
+    """``rows`` (= ``executed + missed``), ``capacity`` (ticks of the scenario), ``executed``,
+    ``missed``, ``overruns``, ``stale_reads``, ``stop`` (``completed``, ``stop_flag``, ``fault``,
+    ``backend``, ``observer``), ``stop_reason``, ``fault``, ``fault_reason``, ``stop_tick``,
+    ``elapsed`` (s), ``backend_error``, ``timing``."""
+    spec: dict
+    """The scenario spec that was run."""
+    backend: str
+    """``"sim"``, ``"udp:HOST:PORT"`` or ``"driver:<class name>"``."""
+    faults: tuple[FaultEvent, ...] = ()
+    """The fault log, in tick order."""
+    error: BaseException | None = field(default=None, repr=False)
+    """The exception that ended the run (Ctrl-C, the telemetry callback, the driver), if any."""
+    link: dict | None = None
+    """UDP link counters of the host side (sent, received, bad_crc, rejected, dropped, missed, send_errors)."""
+
+    @property
+    def units(self) -> dict[str, str]:
+        return _UNITS
+
+    @property
+    def descriptions(self) -> dict[str, str]:
+        return _DOCS
+
+    @property
+    def t(self) -> np.ndarray:
+        """Scheduled time of each row, ``tick * dt``, s."""
+        return self.channels["t"]
+
+    @property
+    def rows(self) -> int:
+        return int(self.summary["rows"])
+
+    @property
+    def timing(self) -> dict:
+        """Order statistics (s) of ``period``, ``lateness``, ``compute``, ``read_io``, ``write_io``:
+        ``{"p50", "p99", "p99.9", "max", "count"}`` each; ``text``: the printed report."""
+        return self.summary["timing"]
+
+    @property
+    def completed(self) -> bool:
+        """Whether every tick of the scenario was scheduled without a fault or an error."""
+        return self.summary["stop"] == "completed"
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.channels[name]
+        except KeyError:
+            raise KeyError(f"no channel {name!r}; channels: {', '.join(self.channels)}") from None
+
+    def __repr__(self) -> str:
+        s = self.summary
+        return (
+            f"DeviceResult(backend={self.backend!r}, rows={s['rows']}, executed={s['executed']}, missed={s['missed']}, "
+            f"overruns={s['overruns']}, stop={s['stop']!r}, fault={s['fault']!r})"
+        )
+
+    def to_run(self, config: _core.ActuatorConfig | None = None):
+        """As a :class:`vssea.results.Run` (``source`` = the backend; the summary in ``params["device"]``)."""
+        from .results import Run
+
+        meta = {k: v for k, v in self.summary.items() if k != "timing"}
+        meta["timing"] = {k: v for k, v in self.timing.items() if k != "text"}
+        meta["fault_log"] = [vars(f) for f in self.faults]
+        if self.error is not None:
+            meta["error"] = f"{type(self.error).__name__}: {self.error}"
+        return Run(
+            channels={n: np.array(a) for n, a in self.channels.items()},
+            units=dict(_UNITS),
+            descriptions=dict(_DOCS),
+            params={"device": meta, "link": self.link or {}},
+            spec=self.spec,
+            config_toml=config.to_toml_string() if config is not None else "",
+            faults=tuple(dict.fromkeys(f.name for f in self.faults)),
+            source=f"device:{self.backend}",
+        )
+
+    def save(self, path: str | os.PathLike, config: _core.ActuatorConfig | None = None) -> tuple[str, str]:
+        """Write the log as ``path.csv`` + ``path.json`` (:meth:`vssea.results.Run.save`)."""
+        return self.to_run(config).save(path)
+
+
+def _fault_log(ch: dict[str, np.ndarray], summary: dict, error: BaseException | None, driver_call: str | None, dt: float):
+    events: list[FaultEvent] = []
+    codes = ch["safety_fault"]
+    hit = np.flatnonzero(np.nan_to_num(codes) > 0)
+    if len(hit):
+        k = int(hit[0])
+        code = int(codes[k])
+        reason = summary["fault_reason"] if summary["fault"] == _FAULT_NAME.get(code) else _FAULT_DOC.get(code, "")
+        events.append(FaultEvent(k, k * dt, "safety", _FAULT_NAME.get(code, f"code_{code}"), reason or ""))
+    bits = np.nan_to_num(ch["faults"]).astype(np.int64)
+    for name, bit in _core.FAULT_NAMES:
+        on = (bits & bit) != 0
+        if not on.any():
+            continue
+        edges = np.flatnonzero(np.diff(np.concatenate(([0], on.astype(np.int8), [0]))))
+        for start, end in zip(edges[::2], edges[1::2], strict=True):
+            events.append(FaultEvent(int(start), float(start * dt), "control", name, f"controller flag {name}", int(end - start)))
+    if summary["stop"] == "backend":
+        k = summary["stop_tick"] if summary["stop_tick"] is not None else summary["rows"]
+        if driver_call is not None:
+            reason = f"the driver's {driver_call}() raised {type(error).__name__}: {error}"
+            events.append(FaultEvent(int(k), k * dt, "backend", "driver_error", reason))
+        else:
+            events.append(FaultEvent(int(k), k * dt, "backend", "link_error", summary["backend_error"] or ""))
+    elif error is not None:
+        k = summary["rows"]
+        name = "interrupted" if isinstance(error, KeyboardInterrupt) else "exception"
+        events.append(FaultEvent(int(k), k * dt, "stop", name, f"{type(error).__name__}: {error}".rstrip(": ")))
+    if summary["stop"] == "fault" and not len(hit) and summary["fault"]:
+        k = summary["stop_tick"] or summary["rows"]
+        events.append(FaultEvent(int(k), k * dt, "safety", summary["fault"], summary["fault_reason"] or ""))
+    return tuple(sorted(events, key=lambda e: e.tick))
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a run: the backend was stopped safely; ``.result`` holds the log (also saved to ``.path``)."""
+
+    def __init__(self, result: DeviceResult, path: str | None):
+        super().__init__(f"run interrupted at tick {result.rows}; zero current sent; log saved to {path}")
+        self.result, self.path = result, path
+
+
+class RunAborted(_core.VsseaError):
+    """An exception (from the telemetry callback) ended a run: the backend was stopped safely;
+    ``.result`` holds the log (also saved to ``.path``); the exception is the ``__cause__``."""
+
+    def __init__(self, result: DeviceResult, path: str | None):
+        super().__init__(
+            f"run aborted at tick {result.rows} by {type(result.error).__name__}: {result.error}; "
+            f"zero current sent; log saved to {path}"
+        )
+        self.result, self.path = result, path
+
+
+class TelemetryBlock:
+    """Rows of the run log delivered while the run goes on: ``block["meas_q_l"]`` (1-D arrays),
+    ``block.data`` (``(len(RUN_CHANNELS), n)``), ``len(block)`` rows, ``block.ticks``."""
+
+    __slots__ = ("data",)
+
+    def __init__(self, data: np.ndarray):
+        self.data = data
+
+    def __len__(self) -> int:
+        return self.data.shape[1]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[_INDEX[name]]
+
+    @property
+    def ticks(self) -> np.ndarray:
+        return self.data[_INDEX["tick"]].astype(np.int64)
+
+    def __repr__(self) -> str:
+        t = self.ticks
+        return f"TelemetryBlock(rows={len(self)}, ticks={t[0] if len(t) else '-'}..{t[-1] if len(t) else '-'})"
+
+
+class Device(Simulator):
+    """An actuator driven by the real-time runner: a :class:`~vssea.Simulator` whose runs go to a backend.
+
+    - ``backend``: ``"sim"`` (the simulated actuator of each scenario, in process), a
+      :class:`Driver` object, or use :func:`connect` for a UDP device.
+    - ``config``, ``map``, ``spring``: as for :class:`~vssea.Simulator` (the controller's actuator;
+      ``spring`` only matters for the ``"sim"`` backend's plant).
+    - ``calibration``: changes to the nominal calibration (``zero_counts`` [counts x 3],
+      ``current_scale`` [A per wire A x 2], ``rad_per_count`` [rad x 3], ``gear_ratio``);
+      :meth:`calibrate` sets ``zero_counts``.
+    - ``limits``: changes to :func:`default_limits` (host safety limits).
+    - ``real_time``: pace on absolute 1 ms deadlines (default); False: free-run (virtual time,
+      ``"sim"`` backend only makes sense).
+    - ``max_consecutive_overruns``: overrun-or-missed ticks in a row that fault (0: never; default 10).
+    - ``telemetry``: default callback for :meth:`run_spec` (see there); ``telemetry_interval`` s.
+    - ``log_dir``: where logs of interrupted or aborted runs are saved (default: a
+      ``vssea-device-logs`` folder in the temp directory).
+    """
+
+    def __init__(
+        self,
+        backend="sim",
+        config: _core.ActuatorConfig | None = None,
+        map=None,
+        spring="map",
+        *,
+        calibration: Mapping | None = None,
+        limits: Mapping | None = None,
+        real_time: bool = True,
+        spin_us: float = 100.0,
+        max_consecutive_overruns: int = 10,
+        telemetry: Callable[[TelemetryBlock], object] | None = None,
+        telemetry_interval: float = 0.05,
+        log_dir: str | os.PathLike | None = None,
+    ) -> None:
+        super().__init__(config, map=map, spring=spring)
+        if not (backend == "sim" or isinstance(backend, Driver) or isinstance(backend, _UdpBackend)):
+            raise TypeError(
+                f"backend must be 'sim', a Driver (read(counts, currents), write(currents, enable)) or "
+                f"vssea.device.connect(address); got {type(backend).__name__}"
+            )
+        self.backend = backend
+        self.calibration = dict(calibration or {})
+        self.limits = dict(limits or {})
+        self.real_time = bool(real_time)
+        self.spin_us = float(spin_us)
+        self.max_consecutive_overruns = int(max_consecutive_overruns)
+        self.telemetry = telemetry
+        self.telemetry_interval = float(telemetry_interval)
+        self.log_dir = os.fspath(log_dir) if log_dir is not None else os.path.join(tempfile.gettempdir(), "vssea-device-logs")
+
+    def __repr__(self) -> str:
+        return f"Device(backend={self._backend_name()!r}, real_time={self.real_time})"
+
+    def _backend_name(self) -> str:
+        if self.backend == "sim":
+            return "sim"
+        if isinstance(self.backend, _UdpBackend):
+            return f"udp:{self.backend.address}"
+        return f"driver:{type(self.backend).__name__}"
+
+    def _calibration_json(self) -> str:
+        base = json.loads(_core.default_calibration(self.config))
+        for k, v in self.calibration.items():
+            if k not in base:
+                raise ScenarioError(f"calibration.{k}: unknown field; one of {', '.join(base)}")
+            base[k] = v
+        return json.dumps(_encode(base, "calibration"))
+
+    def _limits_json(self, dt: float) -> str | None:
+        if not self.limits:
+            return None
+        base = default_limits(self.config, dt)
+        for k, v in self.limits.items():
+            if k not in base:
+                raise ScenarioError(f"limits.{k}: unknown field; one of {', '.join(base)}")
+            base[k] = v
+        return json.dumps(_encode(base, "limits"))
+
+    def run_spec(self, spec: Mapping, *, telemetry: Callable[[TelemetryBlock], object] | None = None, _stop=None) -> DeviceResult:
+        """Run a scenario spec on the backend in real time (the controller, references and
+        stiffness schedule of the spec; its load, wall and initial state are the world's: the
+        ``"sim"`` backend simulates them, a device is where it is).
+
+        ``telemetry(block)`` (default: the device's ``telemetry``) is called in this thread every
+        ``telemetry_interval`` s with a :class:`TelemetryBlock` of the rows logged since the last
+        call (also missed ones); an exception in it stops the run. Returns a
+        :class:`DeviceResult` whatever the stop reason (a fault, a lost link, a driver exception
+        are in its fault log); Ctrl-C raises :class:`RunInterrupted`, a telemetry exception
+        :class:`RunAborted`, both after the safe stop, with the result saved.
+        """
+        plain = _encode(spec, "")
+        if not isinstance(plain, dict):
+            raise ScenarioError(f"a scenario spec is a mapping, got {type(spec).__name__}")
+        dt = float(plain.get("dt", 1e-3))
+        sim_backend = self.backend == "sim"
+        needs_map = sim_backend and plain.get("spring", "map") == "map"
+        callback = telemetry if telemetry is not None else self.telemetry
+        observer = None
+        if callback is not None:
+
+            def observer(block, _cb=callback):
+                _cb(TelemetryBlock(block))
+
+        if isinstance(self.backend, _UdpBackend):
+            backend = self.backend._link
+        else:
+            backend = self.backend
+        data, summary, error = _core.run_device(
+            self.config,
+            self.map._raw if needs_map else None,
+            json.dumps(plain),
+            backend,
+            None if sim_backend else self._calibration_json(),
+            self.real_time,
+            self.spin_us,
+            self._limits_json(dt),
+            self.max_consecutive_overruns,
+            observer,
+            self.telemetry_interval,
+            _stop,
+        )
+        rows = summary["rows"]
+        data = data[:, :rows]
+        channels = {name: data[i] for i, (name, _, _) in enumerate(RUN_CHANNELS)}
+        driver_call = summary.get("driver_call")
+        result = DeviceResult(
+            data=data,
+            channels=channels,
+            summary=summary,
+            spec=plain,
+            backend=self._backend_name(),
+            faults=_fault_log(channels, summary, error, driver_call, dt),
+            error=error,
+            link=self.backend.link_stats() if isinstance(self.backend, _UdpBackend) else None,
+        )
+        if error is None or driver_call is not None:
+            return result
+        path = self._save_aborted(result)
+        if isinstance(error, KeyboardInterrupt):
+            raise RunInterrupted(result, path) from error
+        raise RunAborted(result, path) from error
+
+    def _save_aborted(self, result: DeviceResult) -> str | None:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        base = os.path.join(self.log_dir, f"run-{stamp}-{os.getpid()}-{id(result) % 10000:04d}")
+        try:
+            result.save(base, self.config)
+        except (OSError, _core.VsseaError) as e:  # the log is still in the exception's .result
+            print(f"vssea: could not save the run log to {base}: {e}", file=sys.stderr)
+            return None
+        return base + ".json"
+
+    def stream(self, spec: Mapping) -> RunStream:
+        """Run ``spec`` in a background thread and iterate over its :class:`TelemetryBlock`\\ s as
+        they come: ``for block in (s := dev.stream(spec)): ...``; then ``s.result``. Leaving the
+        loop early (``break``, an exception) stops the run safely."""
+        return RunStream(self, spec)
+
+    def calibrate(self, **options):
+        """Guided calibration of the encoder zeros (see :func:`calibrate`)."""
+        return calibrate(self, **options)
+
+
+class RunStream:
+    """Iterator over the telemetry of a run in a background thread (see :meth:`Device.stream`)."""
+
+    def __init__(self, device: Device, spec: Mapping):
+        self._q: queue.Queue = queue.Queue()
+        self._stop = _core.StopFlag()
+        self.result: DeviceResult | None = None
+        self.error: BaseException | None = None
+
+        def work():
+            try:
+                self.result = device.run_spec(spec, telemetry=self._q.put, _stop=self._stop)
+            except BaseException as e:  # delivered to the iterating thread
+                self.error = e
+            finally:
+                self._q.put(None)
+
+        self._thread = threading.Thread(target=work, name="vssea-run-stream", daemon=True)
+        self._thread.start()
+
+    def __iter__(self) -> Iterator[TelemetryBlock]:
+        try:
+            while True:
+                block = self._q.get()
+                if block is None:
+                    break
+                yield block
+        finally:
+            self.stop()
+        if self.error is not None:
+            raise self.error
+
+    def stop(self) -> None:
+        """Stop the run (safe stop) and wait for it to end."""
+        self._stop.set()
+        self._thread.join()
+
+
+# ---------------------------------------------------------------------------------------------
+# UDP devices and calibration
+
+
+class _UdpBackend:
+    """A UDP device link (see :func:`connect`)."""
+
+    def __init__(self, address: str, link) -> None:
+        self.address = address
+        self._link = link
+
+    def link_stats(self) -> dict:
+        return self._link.stats()
+
+
+def connect(address: str, config: _core.ActuatorConfig | None = None, device_config: Mapping | None = None, **options) -> Device:
+    """A :class:`Device` on the UDP device at ``address`` (``"HOST:PORT"``)."""
+    raise NotImplementedError("UDP devices: waiting for vssea_core::udp::UdpHardware as a runner Backend")
+
+
+def calibrate(device: Device, **options):
+    """Guided calibration."""
+    raise NotImplementedError("calibration: waiting for vssea_core::calibrate")
+
+
+def simulated_driver(simulator: Simulator | None = None, spec: Mapping | None = None, experiment: str | None = None, **overrides):
+    """A driver-shaped object (:class:`Driver`) backed by the core's simulated actuator of ``spec``
+    or ``experiment`` (its plant, spring, sensors, load, wall and initial state): for testing and
+    timing the Python-driver path without hardware. Every ``read`` / ``write`` is a Python call
+    from the loop, exactly as for a user's driver."""
+    sim = simulator if simulator is not None else Simulator()
+    world = world_spec(sim, experiment, spec, **overrides)
+    needs_map = world.get("spring", "map") == "map"
+    return _core.SimulatedActuator(sim.config, sim.map._raw if needs_map else None, json.dumps(world))

@@ -9,22 +9,29 @@
 //! `CommandFlags` bits; bit 0 enables).
 
 use crate::{ActuatorConfig, Error, TorqueMap, VsseaError, R};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyOSError, PyRuntimeError, PyTypeError};
+use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use vssea_core::dynamics::{Plant, State};
-use vssea_core::hardware::SimulatedHardware;
+use vssea_core::control::Commands;
+use vssea_core::fault::SetupError;
+use vssea_core::hardware::{Backend, BackendError, Reading};
 use vssea_core::map::TorqueMap as CoreMap;
 use vssea_core::protocol::{
-    self, CommandFlags, CommandFrame, DeviceStatus, FrameError, Message, MsgType, Payload,
-    SensorFrame, MAX_FRAME_LEN,
+    self, Calibration, CommandFlags, CommandFrame, DeviceStatus, FrameError, Message, MsgType,
+    Payload, SensorDecoder, SensorFrame, MAX_FRAME_LEN,
 };
-use vssea_core::sensors::SensorModel;
+use vssea_core::runner::{
+    self, Pacing, RunLog, RunOptions, StopReason, TickRow, TimingReport, RUN_CHANNELS,
+    RUN_CHANNEL_COUNT,
+};
+use vssea_core::safety::{SafetyLimits, FAULTS};
 use vssea_core::spec::ScenarioSpec;
 use vssea_core::udp::{Emulator, EmulatorOptions, LinkStats};
 use vssea_core::ActuatorConfig as CoreConfig;
@@ -187,12 +194,14 @@ fn decode_frame<'py>(py: Python<'py>, data: &[u8]) -> R<Bound<'py, PyDict>> {
 // Device emulator
 
 /// What an emulator thread hands back when it ends.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 struct EmulatorEnd {
     periods: u64,
     stats: LinkStats,
     watchdog_tripped: bool,
     applied: [f64; 2],
+    /// The socket error that ended the run early, if any.
+    error: Option<String>,
 }
 
 fn stats_dict<'py>(py: Python<'py>, s: &LinkStats) -> PyResult<Bound<'py, PyDict>> {
@@ -209,6 +218,7 @@ fn stats_dict<'py>(py: Python<'py>, s: &LinkStats) -> PyResult<Bound<'py, PyDict
 
 /// Set up the simulated world of `spec` behind the protocol at `addr` and run it until `stop`
 /// or `ticks` periods. Reports the bound address (or the set-up error) through `ready`.
+#[allow(clippy::too_many_arguments)]
 fn emulator_thread(
     cfg: CoreConfig,
     map: Option<CoreMap>,
@@ -222,13 +232,7 @@ fn emulator_thread(
     let setup = || -> Result<_, (bool, String)> {
         let sc = spec.scenario(&cfg).map_err(|e| (false, e.to_string()))?;
         let view = map.as_ref().map(|m| m.view());
-        let mut plant = Plant::new(&cfg, view, &sc.plant, sc.wall, sc.dt, sc.substeps)
-            .map_err(|e| (false, e.to_string()))?;
-        let x0 = sc.initial.roller.unwrap_or(cfg.rollers.max);
-        plant.set_state(State::at_rest(&cfg, sc.initial.gear, sc.initial.link, x0));
-        let sensors =
-            SensorModel::new(&cfg, &sc.sensors, sc.dt).map_err(|e| (false, e.to_string()))?;
-        let hw = SimulatedHardware::new(plant, sensors, sc.load);
+        let hw = runner::simulated_backend(&cfg, view, &sc).map_err(|e| (false, e.to_string()))?;
         let opts = EmulatorOptions {
             period: Duration::from_secs_f64(sc.dt),
             ..opts
@@ -252,15 +256,16 @@ fn emulator_thread(
             return None;
         }
     };
-    let periods = match emu.run(ticks, &stop) {
-        Ok(n) => n,
-        Err(_) => 0,
+    let (periods, error) = match emu.run(ticks, &stop) {
+        Ok(n) => (n, None),
+        Err(e) => (0, Some(e.to_string())),
     };
     Some(EmulatorEnd {
         periods,
         stats: emu.stats(),
         watchdog_tripped: emu.watchdog().tripped(),
         applied: [emu.applied().i_m1, emu.applied().i_m2],
+        error,
     })
 }
 
@@ -399,18 +404,21 @@ impl EmulatorHandle {
     }
 
     /// After the end: `{"periods", "stats": {sent, received, bad_crc, rejected, dropped,
-    /// missed, send_errors}, "watchdog_tripped", "applied": [A, A]}`; None while running.
+    /// missed, send_errors}, "watchdog_tripped", "applied": [A, A], "error": socket error or
+    /// None}`; None while running.
     fn result<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let end = *self
+        let end = self
             .end
             .lock()
-            .map_err(|_| PyRuntimeError::new_err("poisoned"))?;
+            .map_err(|_| PyRuntimeError::new_err("poisoned"))?
+            .clone();
         let Some(e) = end else { return Ok(None) };
         let d = PyDict::new(py);
         d.set_item("periods", e.periods)?;
         d.set_item("stats", stats_dict(py, &e.stats)?)?;
         d.set_item("watchdog_tripped", e.watchdog_tripped)?;
         d.set_item("applied", e.applied.to_vec())?;
+        d.set_item("error", e.error)?;
         Ok(Some(d))
     }
 }
@@ -423,6 +431,573 @@ impl Drop for EmulatorHandle {
                 let _ = h.join();
             }
         }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Real-time runner
+
+/// Codes of [`BackendError::Driver`] for a Python driver: which call failed.
+const DRIVER_PREPARE: i32 = 1;
+const DRIVER_READ: i32 = 2;
+const DRIVER_WRITE: i32 = 3;
+const DRIVER_BAD_STATUS: i32 = 4;
+
+/// A user's Python driver as a [`Backend`]: `read(counts, currents)` fills preallocated numpy
+/// buffers (int64[3] raw counts motor 1 / link / motor 2, float64[2] measured wire A) and
+/// returns the device status bits (or None: the drivers follow the enable flag);
+/// `write(currents, enable)` takes a preallocated float64[2] of set-points (wire A). Optional
+/// `prepare()` and `safe_stop()`. The GIL is taken for each call only. An exception ends the
+/// run through a backend error (the runner's safe stop follows) and is kept for Python.
+struct PyDriver {
+    obj: Py<PyAny>,
+    decoder: SensorDecoder,
+    counts: Py<PyArray1<i64>>,
+    currents: Py<PyArray1<f64>>,
+    out: Py<PyArray1<f64>>,
+    enabled: bool,
+    /// The first exception the driver raised, with the call it came from.
+    error: Option<(&'static str, PyErr)>,
+}
+
+impl PyDriver {
+    fn fail(&mut self, call: &'static str, e: PyErr, code: i32) -> BackendError {
+        if self.error.is_none() {
+            self.error = Some((call, e));
+        }
+        BackendError::Driver { code }
+    }
+
+    fn send(&mut self, py: Python<'_>, c: [f64; 2], enable: bool) -> PyResult<()> {
+        let out = self.out.bind(py);
+        {
+            let mut rw = out.try_readwrite()?;
+            rw.as_slice_mut()?.copy_from_slice(&c);
+        }
+        self.obj
+            .bind(py)
+            .call_method1(intern!(py, "write"), (out, enable))?;
+        Ok(())
+    }
+}
+
+/// Counts, wire currents and status bits of one driver read.
+type RawSample = ([i64; 3], [f64; 2], Option<u16>);
+
+impl Backend for PyDriver {
+    fn prepare(&mut self) -> Result<(), BackendError> {
+        Python::attach(|py| {
+            let obj = self.obj.bind(py);
+            match obj.hasattr(intern!(py, "prepare")) {
+                Ok(true) => obj.call_method0(intern!(py, "prepare")).map(|_| ()),
+                Ok(false) => Ok(()),
+                Err(e) => Err(e),
+            }
+        })
+        .map_err(|e| self.fail("prepare", e, DRIVER_PREPARE))
+    }
+
+    fn sample(&mut self, tick: u64) -> Result<Reading, BackendError> {
+        let got = Python::attach(|py| -> Result<RawSample, (i32, PyErr)> {
+            let (counts, currents) = (self.counts.bind(py), self.currents.bind(py));
+            let status = self
+                .obj
+                .bind(py)
+                .call_method1(intern!(py, "read"), (counts, currents))
+                .map_err(|e| (DRIVER_READ, e))?;
+            let status = if status.is_none() {
+                None
+            } else {
+                Some(status.extract::<u16>().map_err(|_| {
+                    (
+                        DRIVER_BAD_STATUS,
+                        PyTypeError::new_err(format!(
+                            "driver.read returned {}: expected the device status bits (an int in [0, 65535]) or None",
+                            status.repr().map_or_else(|_| "?".into(), |r| r.to_string())
+                        )),
+                    )
+                })?)
+            };
+            let c = counts.try_readonly().map_err(|e| (DRIVER_READ, e.into()))?;
+            let i = currents
+                .try_readonly()
+                .map_err(|e| (DRIVER_READ, e.into()))?;
+            let c: [i64; 3] = c
+                .as_slice()
+                .map_err(|e| (DRIVER_READ, e.into()))?
+                .try_into()
+                .map_err(|_| {
+                    (
+                        DRIVER_READ,
+                        PyTypeError::new_err("driver.read: the counts buffer must stay 3 long"),
+                    )
+                })?;
+            let i: [f64; 2] = i
+                .as_slice()
+                .map_err(|e| (DRIVER_READ, e.into()))?
+                .try_into()
+                .map_err(|_| {
+                    (
+                        DRIVER_READ,
+                        PyTypeError::new_err("driver.read: the currents buffer must stay 2 long"),
+                    )
+                })?;
+            Ok((c, i, status))
+        });
+        let (counts, currents, status) = match got {
+            Ok(v) => v,
+            Err((code, e)) => return Err(self.fail("read", e, code)),
+        };
+        let frame = SensorFrame {
+            counts,
+            // As on the wire: the measured currents at f32 precision.
+            currents: [currents[0] as f32, currents[1] as f32],
+            ..SensorFrame::default()
+        };
+        let status = status.map_or_else(
+            || DeviceStatus::NONE.with(DeviceStatus::ENABLED, self.enabled),
+            DeviceStatus,
+        );
+        Ok(Reading {
+            sensors: self.decoder.sample(tick, &frame),
+            status,
+            fresh: true,
+        })
+    }
+
+    fn apply(&mut self, commands: &Commands, enable: bool) -> Result<(), BackendError> {
+        let c = if enable {
+            // Wire A at full precision: a Python driver is not limited to the frame's f32.
+            let scale = self.decoder.calibration().current_scale;
+            [commands.i_m1 / scale[0], commands.i_m2 / scale[1]]
+        } else {
+            [0.0; 2]
+        };
+        self.enabled = enable;
+        Python::attach(|py| self.send(py, c, enable))
+            .map_err(|e| self.fail("write", e, DRIVER_WRITE))
+    }
+
+    fn safe_stop(&mut self) {
+        self.enabled = false;
+        let r = Python::attach(|py| {
+            let obj = self.obj.bind(py);
+            if obj.hasattr(intern!(py, "safe_stop"))? {
+                obj.call_method0(intern!(py, "safe_stop")).map(|_| ())
+            } else {
+                self.send(py, [0.0; 2], false)
+            }
+        });
+        if let Err(e) = r {
+            let _ = self.fail("safe_stop", e, DRIVER_WRITE);
+        }
+    }
+}
+
+/// The backends a run can drive.
+#[allow(clippy::large_enum_variant)] // one per run, on the stack
+enum Which<'a> {
+    Sim(vssea_core::hardware::SimulatedHardware<'a>),
+    Driver(PyDriver),
+}
+
+impl Which<'_> {
+    fn backend(&mut self) -> &mut dyn Backend {
+        match self {
+            Which::Sim(b) => b,
+            Which::Driver(b) => b,
+        }
+    }
+}
+
+/// A stop request another thread can raise (`set()`); the runner checks it once per tick.
+#[pyclass(module = "vssea._core", name = "StopFlag", frozen)]
+struct StopFlag(Arc<AtomicBool>);
+
+#[pymethods]
+impl StopFlag {
+    #[new]
+    fn new() -> Self {
+        StopFlag(Arc::new(AtomicBool::new(false)))
+    }
+
+    /// Ask the run to stop (safe stop at the next tick).
+    fn set(&self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+
+    /// Whether a stop was asked for.
+    fn is_set(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+}
+
+fn json_err(what: &str, e: serde_json::Error) -> Error {
+    Error(crate::sim::ScenarioError::new_err(format!(
+        "invalid {what}: {e}"
+    )))
+}
+
+/// The default safety limits of `config` at control period `dt` (s), as JSON (`limits.*`
+/// fields: rad, rad/s, A, m, counts per tick, readings).
+#[pyfunction]
+fn default_limits(config: &ActuatorConfig, dt: f64) -> R<String> {
+    let l = SafetyLimits::from_config(&config.0, dt)?;
+    serde_json::to_string(&l).map_err(|e| json_err("limits", e))
+}
+
+/// The nominal calibration of `config` (encoder scales, gear ratio, no zero offsets, unit
+/// current scale), as JSON.
+#[pyfunction]
+fn default_calibration(config: &ActuatorConfig) -> R<String> {
+    let c = Calibration::from_config(&config.0)?;
+    serde_json::to_string(&c).map_err(|e| json_err("calibration", e))
+}
+
+fn percentiles<'py>(py: Python<'py>, p: &runner::Percentiles) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("count", p.count)?;
+    d.set_item("p50", p.p50)?;
+    d.set_item("p99", p.p99)?;
+    d.set_item("p99.9", p.p999)?;
+    d.set_item("max", p.max)?;
+    Ok(d)
+}
+
+fn summary_dict<'py>(py: Python<'py>, log: &RunLog) -> PyResult<Bound<'py, PyDict>> {
+    let s = &log.summary;
+    let d = PyDict::new(py);
+    d.set_item("rows", s.rows)?;
+    d.set_item("capacity", log.capacity)?;
+    d.set_item("executed", s.executed)?;
+    d.set_item("missed", s.missed)?;
+    d.set_item("overruns", s.overruns)?;
+    d.set_item("stale_reads", s.stale_reads)?;
+    d.set_item("stop", s.stop.name())?;
+    d.set_item("stop_reason", s.stop.to_string())?;
+    d.set_item("fault", s.fault.map(|f| f.name()))?;
+    d.set_item("fault_reason", s.fault.map(|f| f.to_string()))?;
+    d.set_item("stop_tick", s.stop_tick)?;
+    d.set_item("elapsed", s.elapsed.as_secs_f64())?;
+    let backend_error = match s.stop {
+        StopReason::Backend(e) => Some(e.to_string()),
+        _ => None,
+    };
+    d.set_item("backend_error", backend_error)?;
+    let t = TimingReport::of(log);
+    let timing = PyDict::new(py);
+    for (name, p) in [
+        ("period", &t.period),
+        ("lateness", &t.lateness),
+        ("compute", &t.compute),
+        ("read_io", &t.read_io),
+        ("write_io", &t.write_io),
+    ] {
+        timing.set_item(name, percentiles(py, p)?)?;
+    }
+    timing.set_item("text", t.to_string())?;
+    d.set_item("timing", timing)?;
+    Ok(d)
+}
+
+/// What [`run_device`] returns: the log, the summary and the exception that ended the run.
+type RunOutput<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>, Option<PyErr>);
+
+/// Run the controller and references of scenario `spec` (JSON) for its duration against
+/// `backend`: `"sim"` (the simulated actuator of the spec, in process, virtual time) or a
+/// Python driver object (see the module docs of `vssea.device`). The loop runs in its own
+/// thread with the GIL released; this thread wakes every `interval` s to deliver telemetry
+/// (`observer(block)`, `block` a `(len(RUN_CHANNELS), rows)` float64 array of the rows
+/// since the last call) and to check for Ctrl-C. Ctrl-C or an exception in `observer` stops
+/// the run (safe stop: zero current, drivers disabled) and is returned, not raised, so the
+/// log is never lost.
+///
+/// Returns `(log, summary, error)`: `log` the `(len(RUN_CHANNELS), ticks)` float64 array (rows
+/// past `summary["rows"]` are NaN), `summary` a dict (counts, stop reason, fault, timing),
+/// `error` the exception that stopped the run (KeyboardInterrupt, observer, driver) or None.
+#[pyfunction]
+#[pyo3(signature = (config, map, spec, backend, calibration=None, real_time=true, spin_us=100.0, limits=None, max_consecutive_overruns=10, observer=None, interval=0.05, stop=None))]
+#[allow(clippy::too_many_arguments)]
+fn run_device<'py>(
+    py: Python<'py>,
+    config: PyRef<'py, ActuatorConfig>,
+    map: Option<PyRef<'py, TorqueMap>>,
+    spec: &str,
+    backend: &Bound<'py, PyAny>,
+    calibration: Option<&str>,
+    real_time: bool,
+    spin_us: f64,
+    limits: Option<&str>,
+    max_consecutive_overruns: u32,
+    observer: Option<Py<PyAny>>,
+    interval: f64,
+    stop: Option<PyRef<'py, StopFlag>>,
+) -> R<RunOutput<'py>> {
+    let parsed: ScenarioSpec = serde_json::from_str(spec).map_err(|e| json_err("scenario", e))?;
+    let cfg = config.0;
+    let core_map = map.as_deref().map(|m| &m.0);
+    if core_map.is_some_and(|m| *m.config() != cfg) {
+        return Err(SetupError::MapConfigMismatch.into());
+    }
+    let sc = parsed.scenario(&cfg)?;
+    let limits = match limits {
+        Some(text) => {
+            let l: SafetyLimits =
+                serde_json::from_str(text).map_err(|e| json_err("safety limits", e))?;
+            l.validate()?;
+            Some(l)
+        }
+        None => None,
+    };
+    if !(spin_us.is_finite() && spin_us >= 0.0) {
+        return Err(SetupError::OutOfRange {
+            name: "run.spin",
+            value: spin_us * 1e-6,
+            min: 0.0,
+            max: sc.dt,
+        }
+        .into());
+    }
+    let opts = RunOptions {
+        pacing: if real_time {
+            Pacing::RealTime
+        } else {
+            Pacing::FreeRun
+        },
+        spin: Duration::from_secs_f64(spin_us * 1e-6),
+        limits,
+        max_consecutive_overruns,
+    };
+    let mut which = if backend.extract::<&str>().is_ok_and(|b| b == "sim") {
+        if parsed.needs_map() && core_map.is_none() {
+            return Err(SetupError::MissingMap.into());
+        }
+        Which::Sim(runner::simulated_backend(
+            &cfg,
+            core_map.map(|m| m.view()),
+            &sc,
+        )?)
+    } else {
+        for method in ["read", "write"] {
+            if !backend.hasattr(method).map_err(Error)? {
+                return Err(Error(PyTypeError::new_err(format!(
+                    "backend must be \"sim\" or a driver with read(counts, currents) and write(currents, enable); {} has no {method}()",
+                    backend.get_type().name().map_or_else(|_| "?".into(), |n| n.to_string())
+                ))));
+            }
+        }
+        let cal = match calibration {
+            Some(text) => {
+                let c: Calibration =
+                    serde_json::from_str(text).map_err(|e| json_err("calibration", e))?;
+                c.validate()?;
+                c
+            }
+            None => Calibration::from_config(&cfg)?,
+        };
+        let cutoff = parsed
+            .sensors
+            .and_then(|s| s.velocity_cutoff)
+            .unwrap_or(sc.sensors.velocity_cutoff);
+        Which::Driver(PyDriver {
+            obj: backend.clone().unbind(),
+            decoder: SensorDecoder::new(&cfg, &cal, cutoff, sc.dt)?,
+            counts: PyArray1::<i64>::zeros(py, 3, false).unbind(),
+            currents: PyArray1::<f64>::zeros(py, 2, false).unbind(),
+            out: PyArray1::<f64>::zeros(py, 2, false).unbind(),
+            enabled: false,
+            error: None,
+        })
+    };
+    let interval = Duration::from_secs_f64(interval.clamp(1e-3, 10.0));
+    let stop: Arc<AtomicBool> =
+        stop.map_or_else(|| Arc::new(AtomicBool::new(false)), |f| f.0.clone());
+    let stop = &*stop;
+    let observer_failed = AtomicBool::new(false);
+    let want_rows = observer.is_some();
+    let queue: Mutex<Vec<[f64; RUN_CHANNEL_COUNT]>> = Mutex::new(Vec::new());
+    let mut pending: Option<PyErr> = None;
+
+    let deliver = |py: Python<'_>, rows: Vec<[f64; RUN_CHANNEL_COUNT]>| -> PyResult<()> {
+        let Some(cb) = observer.as_ref() else {
+            return Ok(());
+        };
+        if rows.is_empty() {
+            return Ok(());
+        }
+        let n = rows.len();
+        let mut flat = vec![0.0; RUN_CHANNEL_COUNT * n];
+        for (k, r) in rows.iter().enumerate() {
+            for (c, v) in r.iter().enumerate() {
+                flat[c * n + k] = *v;
+            }
+        }
+        let block = PyArray1::from_vec(py, flat).reshape([RUN_CHANNEL_COUNT, n])?;
+        cb.bind(py).call1((block,))?;
+        Ok(())
+    };
+
+    let outcome = py.detach(|| {
+        std::thread::scope(|s| {
+            let worker = std::thread::Builder::new()
+                .name("vssea-runner".into())
+                .spawn_scoped(s, || {
+                    let mut obs = |row: &TickRow| {
+                        if want_rows {
+                            if let Ok(mut q) = queue.lock() {
+                                q.push(row.values());
+                            }
+                        }
+                        !observer_failed.load(Ordering::Relaxed)
+                    };
+                    runner::run(&cfg, &sc, which.backend(), &opts, stop, &mut obs)
+                });
+            let worker = match worker {
+                Ok(w) => w,
+                Err(e) => return Err(PyOSError::new_err(e.to_string())),
+            };
+            loop {
+                let done = worker.is_finished();
+                Python::attach(|py| {
+                    if pending.is_none() {
+                        if let Err(e) = py.check_signals() {
+                            pending = Some(e);
+                            stop.store(true, Ordering::Relaxed);
+                        }
+                    }
+                    let rows = queue
+                        .lock()
+                        .map(|mut q| std::mem::take(&mut *q))
+                        .unwrap_or_default();
+                    if !observer_failed.load(Ordering::Relaxed) {
+                        if let Err(e) = deliver(py, rows) {
+                            observer_failed.store(true, Ordering::Relaxed);
+                            pending.get_or_insert(e);
+                        }
+                    }
+                });
+                if done {
+                    break;
+                }
+                std::thread::sleep(interval);
+            }
+            worker.join().map_err(|_| {
+                PyRuntimeError::new_err(
+                    "the runner thread panicked (the backend was stopped safely)",
+                )
+            })
+        })
+    });
+    let log = outcome.map_err(Error)??;
+    let summary = summary_dict(py, &log).map_err(Error)?;
+    if let Which::Driver(d) = &mut which {
+        if let Some((call, e)) = d.error.take() {
+            summary.set_item("driver_call", call).map_err(Error)?;
+            pending.get_or_insert(e);
+        }
+    }
+    let out = PyArray1::from_vec(py, log.data)
+        .reshape([RUN_CHANNEL_COUNT, log.capacity])
+        .map_err(Error)?;
+    Ok((out, summary, pending))
+}
+
+/// The simulated actuator of a scenario as a *driver-shaped* Python object (`read(counts,
+/// currents)`, `write(currents, enable)`): what a user's driver looks like, backed by the
+/// core's simulation, for testing and timing the Python-driver path. `read` samples the
+/// encoders (raw counts) and the measured currents (A); `write` applies the set-points over
+/// one control period (zero when `enable` is false) and advances the plant one tick.
+///
+/// The world (the scenario's sample vectors and, for the map spring, a copy of the map) is
+/// kept for the life of the process, so that the plant can borrow it from a Python object:
+/// a helper for tests and benchmarks, not for building thousands of instances.
+#[pyclass(module = "vssea._core", name = "SimulatedActuator")]
+struct SimulatedActuator {
+    hw: vssea_core::hardware::SimulatedHardware<'static>,
+    ticks: u64,
+}
+
+#[pymethods]
+impl SimulatedActuator {
+    #[new]
+    #[pyo3(signature = (config, map, spec))]
+    fn new(config: &ActuatorConfig, map: Option<PyRef<'_, TorqueMap>>, spec: &str) -> R<Self> {
+        let parsed: ScenarioSpec =
+            serde_json::from_str(spec).map_err(|e| json_err("scenario", e))?;
+        let cfg = config.0;
+        if map.as_ref().is_some_and(|m| *m.0.config() != cfg) {
+            return Err(SetupError::MapConfigMismatch.into());
+        }
+        if parsed.needs_map() && map.is_none() {
+            return Err(SetupError::MissingMap.into());
+        }
+        let spec: &'static ScenarioSpec = Box::leak(Box::new(parsed));
+        let map: Option<&'static CoreMap> = if spec.needs_map() {
+            map.map(|m| &*Box::leak(Box::new(m.0.clone())))
+        } else {
+            None
+        };
+        let sc = spec.scenario(&cfg)?;
+        let hw = runner::simulated_backend(&cfg, map.map(|m| m.view()), &sc)?;
+        Ok(SimulatedActuator { hw, ticks: 0 })
+    }
+
+    /// Sample: raw counts into `counts` (int64[3]), measured currents (A) into `currents`
+    /// (float64[2]); returns None (no device status: the drivers follow the enable flag).
+    fn read(
+        &mut self,
+        counts: &Bound<'_, PyArray1<i64>>,
+        currents: &Bound<'_, PyArray1<f64>>,
+    ) -> PyResult<()> {
+        let s = vssea_core::hardware::Hardware::read(&mut self.hw);
+        counts
+            .try_readwrite()?
+            .as_slice_mut()?
+            .copy_from_slice(&s.counts);
+        currents
+            .try_readwrite()?
+            .as_slice_mut()?
+            .copy_from_slice(&[s.i_m1, s.i_m2]);
+        Ok(())
+    }
+
+    /// Apply `currents` (float64[2], A) over one period, or zero current if not `enable`.
+    fn write(&mut self, currents: PyReadonlyArray1<'_, f64>, enable: bool) -> PyResult<()> {
+        let c = currents.as_slice()?;
+        let cmd = if enable && c.len() == 2 {
+            Commands {
+                i_m1: c[0],
+                i_m2: c[1],
+            }
+        } else {
+            Commands::default()
+        };
+        vssea_core::hardware::Hardware::write(&mut self.hw, &cmd);
+        self.ticks += 1;
+        Ok(())
+    }
+
+    /// Plant ticks run (writes).
+    #[getter]
+    fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// Plant state: `{q_m1, w_m1, q_l, w_l, q_m2, w_m2}` (rad, rad/s).
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = self.hw.plant().state();
+        let d = PyDict::new(py);
+        for (k, v) in [
+            ("q_m1", s.q_m1),
+            ("w_m1", s.w_m1),
+            ("q_l", s.q_l),
+            ("w_l", s.w_l),
+            ("q_m2", s.q_m2),
+            ("w_m2", s.w_m2),
+        ] {
+            d.set_item(k, v)?;
+        }
+        Ok(d)
     }
 }
 
@@ -463,5 +1038,12 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(encode_frame, m)?)?;
     m.add_function(wrap_pyfunction!(decode_frame, m)?)?;
     m.add_class::<EmulatorHandle>()?;
+    m.add("RUN_CHANNELS", RUN_CHANNELS.to_vec())?;
+    m.add("SAFETY_FAULTS", FAULTS.to_vec())?;
+    m.add_function(wrap_pyfunction!(run_device, m)?)?;
+    m.add_class::<StopFlag>()?;
+    m.add_class::<SimulatedActuator>()?;
+    m.add_function(wrap_pyfunction!(default_limits, m)?)?;
+    m.add_function(wrap_pyfunction!(default_calibration, m)?)?;
     Ok(())
 }
