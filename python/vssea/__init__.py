@@ -6,7 +6,7 @@ SI units and radians throughout.
 
 from __future__ import annotations
 
-from . import analysis, elastica, experiments, results
+from . import analysis, device, elastica, experiments, protocol, results
 from ._core import ActuatorConfig, ConfigError, ElasticaError, MapError, Pid, VsseaError
 from ._core import __version__ as _core_version
 from .mechanics import TorqueMap, Vsam
@@ -32,8 +32,10 @@ __all__ = [
     "Vsam",
     "VsseaError",
     "analysis",
+    "device",
     "elastica",
     "experiments",
+    "protocol",
     "results",
     "profiles",
     "__version__",
