@@ -5,7 +5,7 @@
 // `criterion_group!` generates an undocumented function.
 #![allow(missing_docs)]
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, Criterion};
 use std::hint::black_box;
 use vssea_core::elastica::{roller_contact, tip_load};
 use vssea_core::map::{BuildOptions, TorqueMap};
@@ -125,5 +125,55 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
+/// Fastest-chunk figures of the lookups (after criterion's): each lookup kind over 200 chunks
+/// of 4096 points, the fastest chunk's mean per point. On a shared machine criterion's mean
+/// carries other processes' time; the fastest chunk is the least disturbed estimate of the
+/// same work (the `min` that `timeit` recommends). Both are reported.
+fn fastest_chunk_report() {
+    let cfg = ActuatorConfig::paper_prototype();
+    let (lo, hi) = Vsam::new(&cfg).unwrap().roller_limits();
+    let map = TorqueMap::build(&cfg, BuildOptions::default()).unwrap();
+    let view = map.view();
+    let (u, v) = (points(4096, 1), points(4096, 2));
+    let random: Vec<(f64, f64)> = u
+        .iter()
+        .zip(&v)
+        .map(|(a, b)| (lo + (hi - lo) * a, 0.9 * b - 0.45))
+        .collect();
+    let traj: Vec<(f64, f64)> = (0..4096)
+        .map(|k| {
+            let t = k as f64 * 1e-4;
+            let w = core::f64::consts::TAU;
+            let x = lo + (hi - lo) * (0.5 + 0.45 * (w * 0.5 * t).sin());
+            (x, 0.35 * (w * 2.0 * t).sin())
+        })
+        .collect();
+    let fastest = |pts: &[(f64, f64)], f: &dyn Fn(f64, f64) -> f64| {
+        let mut best = f64::INFINITY;
+        for _ in 0..200 {
+            let t0 = std::time::Instant::now();
+            for &(x, q) in pts {
+                black_box(f(black_box(x), black_box(q)));
+            }
+            best = best.min(t0.elapsed().as_nanos() as f64 / pts.len() as f64);
+        }
+        best
+    };
+    for (name, pts) in [("random", &random), ("trajectory", &traj)] {
+        println!(
+            "map lookups, fastest of 200 chunks of 4096 ({name}): torque+stiffness {:.1} ns, \
+             torque+axial {:.1} ns, full lookup {:.1} ns",
+            fastest(pts, &|x, q| view.torque_stiffness(x, q).1),
+            fastest(pts, &|x, q| view.torque_axial(x, q).1),
+            fastest(pts, &|x, q| view.lookup(x, q).torque),
+        );
+    }
+}
+
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    fastest_chunk_report();
+}

@@ -515,20 +515,26 @@ impl<'a> MapView<'a> {
     #[inline]
     pub fn lookup(&self, x_r: f64, q: f64) -> Lookup {
         let c = self.cell(x_r, q);
-        let (t, k) = self.torque_at(&c);
-        let (a, ad) = match self.cell2(&c) {
+        let (t, k, a, ad) = match self.cell2(&c) {
             Some(cc) => {
+                // One x reduction serves both channels (lanes 0 and 1).
                 let (tq, tq2) = (c.tq, c.tq * c.tq);
-                let pa = lane(&reduce_x(&cc.ta, c.tx, c.tx * c.tx), 1);
+                let p = reduce_x(&cc.ta, c.tx, c.tx * c.tx);
+                let (t, k) = torque_q(&lane(&p, 0), tq, tq2);
+                let pa = lane(&p, 1);
                 let first = c.j == 0;
                 let ad = if c.beyond != 0.0 {
                     axial_dq(&pa, tq, tq2, first) * self.inv_hq
                 } else {
                     0.0
                 };
-                (axial_q(&pa, tq, tq2, first), ad)
+                (t, k * self.inv_hq, axial_q(&pa, tq, tq2, first), ad)
             }
-            None => self.axial_nodes(&c),
+            None => {
+                let (t, k) = self.torque_at(&c);
+                let (a, ad) = self.axial_nodes(&c);
+                (t, k, a, ad)
+            }
         };
         let torque = c.sign * (t + k * c.beyond);
         let axial_force = a + ad * c.beyond;
