@@ -712,6 +712,8 @@ pub struct Watchdog {
     /// Time of the last valid enabling command, while armed.
     armed_at: Option<u64>,
     tripped: bool,
+    /// `(last enabling command, detection)` of the latched trip, µs.
+    trip: Option<(u64, u64)>,
 }
 
 /// The default device watchdog timeout, µs (5 ms: five control periods).
@@ -725,6 +727,7 @@ impl Watchdog {
             timeout_us,
             armed_at: None,
             tripped: false,
+            trip: None,
         })
     }
 
@@ -748,6 +751,7 @@ impl Watchdog {
     pub fn reset(&mut self) {
         self.tripped = false;
         self.armed_at = None;
+        self.trip = None;
     }
 
     /// Check the deadline at `now_us`; returns whether the watchdog is tripped.
@@ -756,6 +760,7 @@ impl Watchdog {
             if now_us.saturating_sub(t) > self.timeout_us {
                 self.tripped = true;
                 self.armed_at = None;
+                self.trip = Some((t, now_us));
             }
         }
         self.tripped
@@ -764,6 +769,12 @@ impl Watchdog {
     /// Whether the watchdog is tripped (latched).
     pub fn tripped(&self) -> bool {
         self.tripped
+    }
+
+    /// While tripped: `(time of the last valid enabling command, time the trip was
+    /// detected)`, µs. The detection comes at the first `poll` after the deadline.
+    pub fn trip(&self) -> Option<(u64, u64)> {
+        self.trip
     }
 }
 

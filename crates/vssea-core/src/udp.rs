@@ -13,14 +13,35 @@
 //! frames (bad CRC, ...) are counted, never acted on. The device-side [`Watchdog`] zeroes
 //! both currents when no valid command arrived within its timeout while enabled, latched
 //! until a watchdog reset.
+//!
+//! # Fault injection
+//!
+//! [`EmulatorOptions::sensor_faults`] acts on the sensor frames the device sends,
+//! [`EmulatorOptions::command_faults`] on the datagrams it receives (before decoding), each a
+//! [`LinkFaults`] with its own seeded generator, so a run's fault pattern is reproducible per
+//! frame. Per frame, in order: lost (`loss`), CRC corrupted (`corrupt_crc`: the last CRC byte
+//! flipped, so the receiver rejects it as a bad CRC), duplicated (`duplicate`: delivered
+//! twice), held back and delivered after the next frame (`reorder`), and delivered `delay`
+//! late. Every injected fault is counted in [`FaultCounts`]. The emulator "dies" after `n`
+//! periods with `run(Some(n), ..)`: it stops sending and receiving, as a crashed device.
+//!
+//! # The host side
+//!
+//! [`UdpHardware`] reads the newest sensor frame waiting (older ones still queued are
+//! superseded and counted, so a host that fell behind catches up at once instead of acting on
+//! old samples) and implements both [`Hardware`] and [`Backend`]: its readings are stale when
+//! no new frame arrived within the read timeout, and [`Backend::prepare`] waits for the
+//! device's first frame before the runner starts its clock, so that the host's deadlines fall
+//! just after the device's sends.
 
 use crate::control::Commands;
-use crate::hardware::Hardware;
+use crate::hardware::{Backend, BackendError, Hardware, Reading};
 use crate::protocol::{
     decode, encode, CommandFlags, CommandFrame, DeviceStatus, FrameError, Message, Payload,
     SensorDecoder, SensorFrame, Watchdog, CURRENT_BOUND, DEFAULT_WATCHDOG_US, MAX_FRAME_LEN,
 };
 use crate::sensors::Sensors;
+use std::collections::VecDeque;
 use std::io;
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::string::ToString;
@@ -46,6 +67,8 @@ pub struct LinkStats {
     pub missed: u64,
     /// Frames that could not be sent (socket error, or a value the format refuses).
     pub send_errors: u64,
+    /// Host: valid fresh sensor frames skipped because a newer one was already waiting.
+    pub superseded: u64,
 }
 
 impl LinkStats {
@@ -101,6 +124,10 @@ pub struct EmulatorOptions {
     pub command_window: Duration,
     /// Watchdog timeout, µs. Default [`DEFAULT_WATCHDOG_US`] (5 ms).
     pub watchdog_timeout_us: u64,
+    /// Faults injected into the sensor frames the device sends. Default none.
+    pub sensor_faults: LinkFaults,
+    /// Faults injected into the datagrams the device receives (commands, resets). Default none.
+    pub command_faults: LinkFaults,
 }
 
 impl Default for EmulatorOptions {
@@ -109,7 +136,168 @@ impl Default for EmulatorOptions {
             period: Duration::from_millis(1),
             command_window: Duration::from_micros(500),
             watchdog_timeout_us: DEFAULT_WATCHDOG_US,
+            sensor_faults: LinkFaults::default(),
+            command_faults: LinkFaults::default(),
         }
+    }
+}
+
+/// Faults injected into one direction of the link: probabilities per frame in `[0, 1]`, a
+/// fixed added latency, and the seed of the generator that draws them (see the module docs
+/// for the order they apply in).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct LinkFaults {
+    /// Probability that a frame is lost.
+    pub loss: f64,
+    /// Probability that a frame's CRC is corrupted (the receiver rejects it).
+    pub corrupt_crc: f64,
+    /// Probability that a frame is delivered twice.
+    pub duplicate: f64,
+    /// Probability that a frame is held back and delivered after the next one.
+    pub reorder: f64,
+    /// Latency added to every frame.
+    pub delay: Duration,
+    /// Seed of the generator (PCG32).
+    pub seed: u64,
+}
+
+impl LinkFaults {
+    /// Check the probabilities (finite, in `[0, 1]`) and the delay (at most 10 s).
+    pub fn validate(&self) -> Result<(), crate::fault::SetupError> {
+        use crate::fault::check;
+        check("link_faults.loss", self.loss, 0.0, 1.0)?;
+        check("link_faults.corrupt_crc", self.corrupt_crc, 0.0, 1.0)?;
+        check("link_faults.duplicate", self.duplicate, 0.0, 1.0)?;
+        check("link_faults.reorder", self.reorder, 0.0, 1.0)?;
+        check("link_faults.delay", self.delay.as_secs_f64(), 0.0, 10.0)?;
+        Ok(())
+    }
+
+    /// Whether any fault is injected.
+    pub fn is_none(&self) -> bool {
+        self.loss == 0.0
+            && self.corrupt_crc == 0.0
+            && self.duplicate == 0.0
+            && self.reorder == 0.0
+            && self.delay.is_zero()
+    }
+}
+
+/// Faults injected so far in one direction.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FaultCounts {
+    /// Frames offered to the faulty link.
+    pub frames: u64,
+    /// Frames lost.
+    pub lost: u64,
+    /// Frames whose CRC was corrupted.
+    pub corrupted: u64,
+    /// Frames delivered twice.
+    pub duplicated: u64,
+    /// Frames held back behind the next one.
+    pub reordered: u64,
+    /// Frames delivered late by `delay`.
+    pub delayed: u64,
+}
+
+/// A datagram in flight through a [`FaultPipe`].
+#[derive(Clone, Copy)]
+struct Datagram {
+    len: usize,
+    buf: [u8; MAX_FRAME_LEN],
+    from: Option<SocketAddr>,
+}
+
+impl Datagram {
+    fn new(bytes: &[u8], from: Option<SocketAddr>) -> Option<Self> {
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        buf.get_mut(..bytes.len())?.copy_from_slice(bytes);
+        Some(Datagram {
+            len: bytes.len(),
+            buf,
+            from,
+        })
+    }
+
+    fn bytes(&self) -> &[u8] {
+        &self.buf[..self.len]
+    }
+}
+
+/// One direction of a faulty link: frames go in with `push`, come out of `pop_due` when due.
+struct FaultPipe {
+    faults: LinkFaults,
+    rng: oorandom::Rand64,
+    held: Option<Datagram>,
+    queue: VecDeque<(Instant, Datagram)>,
+    counts: FaultCounts,
+}
+
+impl FaultPipe {
+    fn new(faults: LinkFaults) -> Self {
+        FaultPipe {
+            faults,
+            rng: oorandom::Rand64::new(u128::from(faults.seed)),
+            held: None,
+            queue: VecDeque::with_capacity(1024),
+            counts: FaultCounts::default(),
+        }
+    }
+
+    fn draw(&mut self, p: f64) -> bool {
+        p > 0.0 && self.rng.rand_float() < p
+    }
+
+    fn schedule(&mut self, now: Instant, d: Datagram) {
+        let delay = self.faults.delay;
+        if !delay.is_zero() {
+            self.counts.delayed += 1;
+        }
+        self.queue.push_back((now + delay, d));
+    }
+
+    /// Offer one frame at `now`.
+    fn push(&mut self, now: Instant, mut d: Datagram) {
+        self.counts.frames += 1;
+        if self.draw(self.faults.loss) {
+            self.counts.lost += 1;
+            return;
+        }
+        if self.draw(self.faults.corrupt_crc) && d.len > 0 {
+            self.counts.corrupted += 1;
+            d.buf[d.len - 1] ^= 0x5a;
+        }
+        let copies = if self.draw(self.faults.duplicate) {
+            self.counts.duplicated += 1;
+            2
+        } else {
+            1
+        };
+        if self.held.is_none() && self.draw(self.faults.reorder) {
+            self.counts.reordered += 1;
+            self.held = Some(d);
+            return;
+        }
+        for _ in 0..copies {
+            self.schedule(now, d);
+        }
+        if let Some(h) = self.held.take() {
+            self.schedule(now, h);
+        }
+    }
+
+    /// The next frame due at `now`, if any.
+    fn pop_due(&mut self, now: Instant) -> Option<Datagram> {
+        if self.queue.front().is_some_and(|(t, _)| *t <= now) {
+            self.queue.pop_front().map(|(_, d)| d)
+        } else {
+            None
+        }
+    }
+
+    /// When the next queued frame is due.
+    fn next_due(&self) -> Option<Instant> {
+        self.queue.front().map(|(t, _)| *t)
     }
 }
 
@@ -129,6 +317,24 @@ pub struct Emulator<H> {
     command_seq: u32,
     stats: LinkStats,
     t0: Instant,
+    outgoing: FaultPipe,
+    incoming: FaultPipe,
+    periods: u64,
+    last_command_period: Option<u64>,
+    trip_period: Option<u64>,
+}
+
+/// When the device watchdog tripped, in device periods and device time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WatchdogTrip {
+    /// Period index (since the emulator was bound) of the last valid enabling command.
+    pub last_command_period: Option<u64>,
+    /// Period index at which the trip zeroed the currents.
+    pub trip_period: u64,
+    /// Device time of the last valid enabling command, µs.
+    pub last_command_us: u64,
+    /// Device time at which the trip was detected, µs.
+    pub tripped_us: u64,
 }
 
 impl<H: Hardware> Emulator<H> {
@@ -141,6 +347,14 @@ impl<H: Hardware> Emulator<H> {
                 io::ErrorKind::InvalidInput,
                 "emulator period must be > 0 and the command window shorter than it",
             ));
+        }
+        for (name, f) in [
+            ("sensor_faults", &opts.sensor_faults),
+            ("command_faults", &opts.command_faults),
+        ] {
+            f.validate().map_err(|e| {
+                io::Error::new(io::ErrorKind::InvalidInput, std::format!("{name}: {e}"))
+            })?;
         }
         let socket = UdpSocket::bind(addr)?;
         socket.set_nonblocking(true)?;
@@ -157,6 +371,32 @@ impl<H: Hardware> Emulator<H> {
             command_seq: 0,
             stats: LinkStats::default(),
             t0: Instant::now(),
+            outgoing: FaultPipe::new(opts.sensor_faults),
+            incoming: FaultPipe::new(opts.command_faults),
+            periods: 0,
+            last_command_period: None,
+            trip_period: None,
+        })
+    }
+
+    /// Faults injected so far: `(sensor frames sent, datagrams received)`.
+    pub fn injected(&self) -> (FaultCounts, FaultCounts) {
+        (self.outgoing.counts, self.incoming.counts)
+    }
+
+    /// Periods run since the emulator was bound (over every `run` call).
+    pub fn periods(&self) -> u64 {
+        self.periods
+    }
+
+    /// When the watchdog tripped, if it did.
+    pub fn watchdog_trip(&self) -> Option<WatchdogTrip> {
+        let (last_command_us, tripped_us) = self.watchdog.trip()?;
+        Some(WatchdogTrip {
+            last_command_period: self.last_command_period,
+            trip_period: self.trip_period?,
+            last_command_us,
+            tripped_us,
         })
     }
 
@@ -223,6 +463,9 @@ impl<H: Hardware> Emulator<H> {
             Payload::Command(c) => {
                 let enable = c.flags.contains(CommandFlags::ENABLE);
                 if self.watchdog.command(self.now_us(), enable) {
+                    if enable {
+                        self.last_command_period = Some(self.periods);
+                    }
                     self.enabled = enable;
                     self.command_seq = m.seq;
                     self.applied = if enable {
@@ -238,6 +481,7 @@ impl<H: Hardware> Emulator<H> {
             }
             Payload::ResetWatchdog => {
                 self.watchdog.reset();
+                self.trip_period = None;
                 self.zero();
                 false
             }
@@ -246,17 +490,56 @@ impl<H: Hardware> Emulator<H> {
     }
 
     /// Receive until `deadline`, or until a fresh command if `until_command`; returns
-    /// whether a fresh command arrived.
+    /// whether a fresh command arrived. Delivers the delayed frames of both fault pipes when
+    /// they are due.
     fn receive(&mut self, deadline: Instant, until_command: bool) -> io::Result<bool> {
         let mut buf = [0u8; 2048];
         let mut got = false;
-        while let Some((n, from)) = recv_until(&self.socket, &mut buf, deadline)? {
-            got |= self.handle(&buf[..n], from);
-            if got && until_command {
-                break;
+        loop {
+            let now = Instant::now();
+            while let Some(d) = self.outgoing.pop_due(now) {
+                self.transmit(&d);
             }
+            while let Some(d) = self.incoming.pop_due(now) {
+                if let Some(from) = d.from {
+                    got |= self.handle(d.bytes(), from);
+                }
+            }
+            if got && until_command {
+                return Ok(true);
+            }
+            match self.socket.recv_from(&mut buf) {
+                Ok((n, from)) => {
+                    let bytes = &buf[..n];
+                    match Datagram::new(bytes, Some(from)) {
+                        // Frames of a valid length go through the faulty link.
+                        Some(d) if !self.opts.command_faults.is_none() => {
+                            self.incoming.push(now, d);
+                        }
+                        _ => got |= self.handle(bytes, from),
+                    }
+                    continue;
+                }
+                // ICMP "port unreachable" from an earlier send (the peer is gone): keep waiting.
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::WouldBlock | io::ErrorKind::ConnectionRefused
+                    ) => {}
+                Err(e) => return Err(e),
+            }
+            if now >= deadline {
+                return Ok(got);
+            }
+            let mut wake = deadline;
+            for t in [self.outgoing.next_due(), self.incoming.next_due()]
+                .into_iter()
+                .flatten()
+            {
+                wake = wake.min(t);
+            }
+            std::thread::sleep(wake.saturating_duration_since(now).min(POLL));
         }
-        Ok(got)
     }
 
     /// Run until `stop` is set or `ticks` periods have passed (`None`: no limit); returns
@@ -269,21 +552,36 @@ impl<H: Hardware> Emulator<H> {
                 + Duration::from_nanos((self.opts.period.as_nanos() as u64).saturating_mul(k));
             // Wait for the period, taking late commands meanwhile.
             self.receive(tick_start, false)?;
-            if self.watchdog.poll(self.now_us()) {
-                self.zero();
-            }
+            self.poll_watchdog();
             let s = self.hw.read();
             self.send_sample(&s);
             let fresh = self.receive(tick_start + self.opts.command_window, true)?;
             self.stats.missed += u64::from(!fresh);
-            if self.watchdog.poll(self.now_us()) {
-                self.zero();
-            }
+            self.poll_watchdog();
             let applied = self.applied;
             self.hw.write(&applied);
             k += 1;
+            self.periods += 1;
         }
         Ok(k)
+    }
+
+    fn poll_watchdog(&mut self) {
+        let was = self.watchdog.tripped();
+        if self.watchdog.poll(self.now_us()) {
+            if !was {
+                self.trip_period = Some(self.periods);
+            }
+            self.zero();
+        }
+    }
+
+    fn transmit(&mut self, d: &Datagram) {
+        let Some(peer) = self.peer else { return };
+        match self.socket.send_to(d.bytes(), peer) {
+            Ok(_) => self.stats.sent += 1,
+            Err(_) => self.stats.send_errors += 1,
+        }
     }
 
     fn send_sample(&mut self, s: &Sensors) {
@@ -301,17 +599,32 @@ impl<H: Hardware> Emulator<H> {
         };
         self.seq = self.seq.wrapping_add(1);
         let mut buf = [0u8; MAX_FRAME_LEN];
-        match encode(&msg, &mut buf).map(|n| self.socket.send_to(&buf[..n], peer)) {
-            Ok(Ok(_)) => self.stats.sent += 1,
-            _ => self.stats.send_errors += 1,
+        let Ok(n) = encode(&msg, &mut buf) else {
+            self.stats.send_errors += 1;
+            return;
+        };
+        let d = Datagram {
+            len: n,
+            buf,
+            from: Some(peer),
+        };
+        if self.opts.sensor_faults.is_none() {
+            self.transmit(&d);
+        } else {
+            self.outgoing.push(Instant::now(), d);
+            while let Some(d) = self.outgoing.pop_due(Instant::now()) {
+                self.transmit(&d);
+            }
         }
     }
 }
 
-/// The host's [`Hardware`] over UDP. `read()` waits up to `timeout` for a sensor frame newer
-/// than the last one and decodes it with the [`SensorDecoder`]; on a timeout it repeats the
-/// last sample (with this tick's number) and counts a miss in [`UdpHardware::stats`], so a
-/// supervisor can act on it. `write()` sends the set-points with the enable flag.
+/// The host's [`Hardware`] (and [`Backend`]) over UDP. `read()` waits up to `timeout` for a
+/// sensor frame newer than the last one, takes the newest waiting (older ones are counted as
+/// superseded) and decodes it with the [`SensorDecoder`]; on a timeout it repeats the last
+/// sample (with this tick's number), counts a miss in [`UdpHardware::stats`] and marks the
+/// reading stale ([`UdpHardware::fresh`]), so a supervisor can act on it. `write()` sends the
+/// set-points with the enable flag.
 pub struct UdpHardware {
     socket: UdpSocket,
     decoder: SensorDecoder,
@@ -322,9 +635,13 @@ pub struct UdpHardware {
     status: DeviceStatus,
     enable: bool,
     tick: u64,
+    fresh: bool,
     stats: LinkStats,
     t0: Instant,
 }
+
+/// How long [`Backend::prepare`] waits for the device's first frame.
+pub const PREPARE_TIMEOUT: Duration = Duration::from_secs(2);
 
 impl UdpHardware {
     /// Connect to the device at `device` and announce this host with a disabling
@@ -356,6 +673,7 @@ impl UdpHardware {
             status: DeviceStatus::NONE,
             enable: false,
             tick: 0,
+            fresh: false,
             stats: LinkStats::default(),
             t0: Instant::now(),
         };
@@ -394,6 +712,56 @@ impl UdpHardware {
         self.timeout
     }
 
+    /// Whether the last `read()` got a new sensor frame (false: it timed out and repeated the
+    /// last sample).
+    pub fn fresh(&self) -> bool {
+        self.fresh
+    }
+
+    /// Wait up to `timeout` until a datagram from the device is waiting (not consumed).
+    pub fn wait_for_device(&mut self, timeout: Duration) -> io::Result<bool> {
+        let deadline = Instant::now() + timeout;
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        loop {
+            match self.socket.peek(&mut buf) {
+                Ok(_) => return Ok(true),
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::WouldBlock | io::ErrorKind::ConnectionRefused
+                    ) => {}
+                Err(e) => return Err(e),
+            }
+            if Instant::now() >= deadline {
+                return Ok(false);
+            }
+            std::thread::sleep(POLL);
+        }
+    }
+
+    /// Take one datagram as a sensor frame if it is newer than the last; returns whether it was.
+    fn take(&mut self, bytes: &[u8]) -> Option<SensorFrame> {
+        match decode(bytes) {
+            Ok(Message {
+                seq,
+                payload: Payload::Sensors(f),
+                ..
+            }) if newer(seq, self.last_device_seq) => {
+                self.stats.received += 1;
+                self.last_device_seq = Some(seq);
+                Some(f)
+            }
+            Ok(_) => {
+                self.stats.dropped += 1;
+                None
+            }
+            Err(e) => {
+                self.stats.reject(e);
+                None
+            }
+        }
+    }
+
     fn send(&mut self, payload: Payload) {
         let msg = Message {
             seq: self.seq,
@@ -415,25 +783,36 @@ impl Hardware for UdpHardware {
         self.tick += 1;
         let deadline = Instant::now() + self.timeout;
         let mut buf = [0u8; 2048];
+        let mut newest = None;
         while let Ok(Some((n, _))) = recv_until(&self.socket, &mut buf, deadline) {
-            match decode(&buf[..n]) {
-                Ok(Message {
-                    seq,
-                    payload: Payload::Sensors(f),
-                    ..
-                }) if newer(seq, self.last_device_seq) => {
-                    self.stats.received += 1;
-                    self.last_device_seq = Some(seq);
-                    self.status = f.status;
-                    self.last = self.decoder.sample(tick, &f);
-                    return self.last;
-                }
-                Ok(_) => self.stats.dropped += 1,
-                Err(e) => self.stats.reject(e),
+            if let Some(f) = self.take(&buf[..n]) {
+                newest = Some(f);
+                break;
             }
         }
-        self.stats.missed += 1;
-        Sensors { tick, ..self.last }
+        if newest.is_some() {
+            // Catch up: anything newer already waiting supersedes it.
+            let now = Instant::now();
+            while let Ok(Some((n, _))) = recv_until(&self.socket, &mut buf, now) {
+                if let Some(f) = self.take(&buf[..n]) {
+                    self.stats.superseded += 1;
+                    newest = Some(f);
+                }
+            }
+        }
+        match newest {
+            Some(f) => {
+                self.fresh = true;
+                self.status = f.status;
+                self.last = self.decoder.sample(tick, &f);
+                self.last
+            }
+            None => {
+                self.fresh = false;
+                self.stats.missed += 1;
+                Sensors { tick, ..self.last }
+            }
+        }
     }
 
     fn write(&mut self, commands: &Commands) {
@@ -450,5 +829,45 @@ impl Hardware for UdpHardware {
             CommandFrame::default()
         };
         self.send(Payload::Command(frame));
+    }
+}
+
+impl Backend for UdpHardware {
+    /// Waits up to [`PREPARE_TIMEOUT`] for the device's first frame.
+    fn prepare(&mut self) -> Result<(), BackendError> {
+        match self.wait_for_device(PREPARE_TIMEOUT) {
+            Ok(true) => Ok(()),
+            Ok(false) => Err(BackendError::NotReady {
+                what: "no sensor frame from the device within 2 s: is it running, at this address?",
+            }),
+            Err(e) => Err(BackendError::Link {
+                os_error: e.raw_os_error().unwrap_or(-1),
+            }),
+        }
+    }
+
+    fn sample(&mut self, _tick: u64) -> Result<Reading, BackendError> {
+        let sensors = Hardware::read(self);
+        Ok(Reading {
+            sensors,
+            status: self.status,
+            fresh: self.fresh,
+        })
+    }
+
+    fn apply(&mut self, commands: &Commands, enable: bool) -> Result<(), BackendError> {
+        self.enable = enable;
+        let before = self.stats.send_errors;
+        Hardware::write(self, commands);
+        if self.stats.send_errors > before {
+            // A set-point that cannot be sent was replaced by zero current; the socket may
+            // be gone: the runner stops.
+            return Err(BackendError::Link { os_error: -1 });
+        }
+        Ok(())
+    }
+
+    fn safe_stop(&mut self) {
+        self.stop();
     }
 }
