@@ -123,10 +123,64 @@ def _settings(items: list[str]) -> dict:
     return out
 
 
+def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
+    """``vssea run EXPERIMENT --device ADDR|sim``: the experiment through the real-time runner."""
+    import signal
+
+    from . import device as D
+    from . import experiments as E
+
+    params = exp.params(mode, variant, **_settings(args.set))
+    cfg = E.simulator_for(params, _config(args.config)).config
+    shown = [0.0]
+
+    def progress(block):
+        t = block["t"]
+        if len(t) and t[-1] >= shown[0]:
+            shown[0] = t[-1] + 1.0
+            print(
+                f"  t {t[-1]:6.2f} s  q_l {block['meas_q_l'][-1]: .4f} rad  i_m1 {block['i_m1_cmd'][-1]: .3f} A  "
+                f"missed {int(block['missed_total'][-1])}",
+                flush=True,
+            )
+
+    options = {"log_dir": args.out, "telemetry": None if args.quiet else progress}
+    if args.device == "sim":
+        dev = D.Device("sim", cfg, **options)
+    else:
+        dev = D.connect(args.device, cfg, {"link": {"timeout_ms": args.timeout_ms}}, **options)
+    kwargs = E.run_kwargs(dev, exp, params)
+
+    def term(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, term)
+    try:
+        r = dev.run(**kwargs)
+    except D.RunInterrupted as e:
+        print(f"vssea: {e}", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    os.makedirs(args.out, exist_ok=True)
+    base = os.path.join(args.out, exp.label(mode, variant).replace("/", "_") + "_device")
+    data, side = r.save(base, dev.config)
+    print(f"{r!r}\n- stop: {r.summary['stop_reason']}\n- data: {data}\n- metadata: {side}")
+    for f in r.faults:
+        if f.kind != "control":
+            print(f"- fault at tick {f.tick} ({f.t:.3f} s): {f.name}: {f.reason}")
+    if r.link:
+        print("- host link: " + ", ".join(f"{k} {v}" for k, v in r.link.items()))
+    print(r.timing["text"], end="")
+    return 0 if r.completed else 1
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from . import experiments as E
 
     exp, mode, variant = E.resolve(args.experiment, args.mode, args.variant)
+    if args.device:
+        return _cmd_run_device(args, exp, mode, variant)
     run = E.run(exp.name, mode, variant, config=_config(args.config), **_settings(args.set))
     os.makedirs(args.out, exist_ok=True)
     base = os.path.join(args.out, exp.label(mode, variant).replace("/", "_"))
@@ -222,6 +276,14 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
             except ValueError as e:
                 raise VsseaError(f"{args.spec}: not a JSON scenario spec ({e})") from None
     sim = Simulator(_config(args.config), spring=args.spring)
+    faults = {
+        "loss": args.loss,
+        "corrupt_crc": args.corrupt,
+        "duplicate": args.duplicate,
+        "reorder": args.reorder,
+        "delay": args.delay_ms * 1e-3,
+        "seed": args.fault_seed,
+    }
     emu = Emulator(
         args.addr,
         simulator=sim,
@@ -230,6 +292,8 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         watchdog_ms=args.watchdog_ms,
         command_window_ms=args.command_window_ms,
         seconds=args.seconds or None,
+        sensor_faults=faults if args.faults_on in ("sensors", "both") else None,
+        command_faults=dict(faults, seed=args.fault_seed + 1) if args.faults_on in ("commands", "both") else None,
     )
     print(f"vssea emulator on {emu.address}", flush=True)
     # SIGTERM and Ctrl-C both end the run at a period boundary; the counters are printed.
@@ -248,12 +312,30 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGTERM, previous)
     r = emu.result() or {}
     stats = ", ".join(f"{k} {v}" for k, v in r.get("stats", {}).items())
+    trip = r.get("watchdog_trip")
+    if trip:
+        last = trip["last_command_period"]
+        wd = (
+            f"watchdog tripped: last enabling command in period {last}, currents zeroed in period "
+            f"{trip['trip_period']} ({trip['tripped_us'] - trip['last_command_us']} us later on the device clock)"
+        )
+    elif r.get("watchdog_tripped"):
+        wd = "watchdog tripped"
+    else:
+        wd = "watchdog not tripped"
+    injected = ""
+    for side in ("sensors", "commands"):
+        c = r.get(f"injected_{side}", {})
+        if any(v for k, v in c.items() if k != "frames"):
+            injected += f"; injected into {side}: " + ", ".join(f"{k} {v}" for k, v in c.items())
     print(
-        f"vssea emulator: {r.get('periods', 0)} periods; {stats}; "
-        f"watchdog {'tripped' if r.get('watchdog_tripped') else 'not tripped'}; "
-        f"applied currents {r.get('applied', [0.0, 0.0])} A",
+        f"vssea emulator: {r.get('periods', 0)} periods; {stats}; {wd}; "
+        f"applied currents {r.get('applied', [0.0, 0.0])} A{injected}",
         flush=True,
     )
+    if r.get("error"):
+        print(f"vssea: error: the emulator's socket failed: {r['error']}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -294,6 +376,14 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
     r.add_argument("--out", default="vssea-out", help="output folder (default: vssea-out)")
     r.add_argument("--plot", action="store_true", help="also write a PNG of the main channels")
+    r.add_argument(
+        "--device",
+        metavar="ADDR",
+        help="run on a device through the real-time runner: HOST:PORT of a UDP device (vssea emulate), or 'sim' for the "
+        "simulated actuator in process; exit code 1 if the run ended early (fault, lost link)",
+    )
+    r.add_argument("--timeout-ms", type=float, default=0.8, help="with --device ADDR: the host's read timeout per tick, ms")
+    r.add_argument("--quiet", action="store_true", help="with --device: no progress lines")
     r.set_defaults(func=_cmd_run)
 
     ex = sub.add_parser("experiments", help="list the experiments with their modes, variants and paper defaults")
@@ -336,6 +426,19 @@ def _parser() -> argparse.ArgumentParser:
     world = em.add_mutually_exclusive_group()
     world.add_argument("--experiment", help="simulate the world (load, wall, initial state) of this vssea.EXPERIMENTS name")
     world.add_argument("--spec", help="simulate the world of this scenario spec (JSON file)")
+    fi = em.add_argument_group("fault injection (per frame, seeded: reproducible)")
+    fi.add_argument("--loss", type=float, default=0.0, help="probability that a frame is lost (0..1)")
+    fi.add_argument("--corrupt", type=float, default=0.0, help="probability that a frame's CRC is corrupted (0..1)")
+    fi.add_argument("--duplicate", type=float, default=0.0, help="probability that a frame is delivered twice (0..1)")
+    fi.add_argument("--reorder", type=float, default=0.0, help="probability that a frame is held behind the next (0..1)")
+    fi.add_argument("--delay-ms", type=float, default=0.0, help="latency added to every frame, ms")
+    fi.add_argument(
+        "--faults-on",
+        choices=("sensors", "commands", "both"),
+        default="both",
+        help="which direction the faults act on: the sensor frames sent, the commands received, or both (default)",
+    )
+    fi.add_argument("--fault-seed", type=int, default=1, help="seed of the fault generator (default 1)")
     em.set_defaults(func=_cmd_emulate)
     return p
 

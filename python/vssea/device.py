@@ -117,6 +117,10 @@ class Emulator:
     - ``command_window_ms``: how long the device waits for the command answering its sample, ms
       (default 0.5; shorter than the period).
     - ``seconds``: stop after this long (the device "dies"); None runs until :meth:`stop`.
+    - ``sensor_faults`` / ``command_faults``: faults injected into the sensor frames the device
+      sends / the datagrams it receives: ``{"loss", "corrupt_crc", "duplicate", "reorder"}``
+      (probabilities per frame, in that order), ``"delay"`` (s, added to every frame), ``"seed"``
+      (the generator's, so a run's pattern is reproducible per frame).
     """
 
     def __init__(
@@ -129,6 +133,8 @@ class Emulator:
         watchdog_ms: float = 5.0,
         command_window_ms: float = 0.5,
         seconds: float | None = None,
+        sensor_faults: Mapping | None = None,
+        command_faults: Mapping | None = None,
     ) -> None:
         sim = simulator if simulator is not None else Simulator()
         world = world_spec(sim, experiment, spec)
@@ -144,6 +150,8 @@ class Emulator:
             max(1, round(watchdog_ms * 1e3)),
             round(command_window_ms * 1e3),
             seconds,
+            dict(sensor_faults) if sensor_faults else None,
+            dict(command_faults) if command_faults else None,
         )
         self.world = world
 
@@ -161,7 +169,9 @@ class Emulator:
         return self._h.wait(timeout)
 
     def result(self) -> dict | None:
-        """After the end: ``periods``, link ``stats``, ``watchdog_tripped``, ``applied`` currents (A)."""
+        """After the end: ``periods``, ``period`` (s), link ``stats``, ``watchdog_tripped``,
+        ``watchdog_trip`` (``last_command_period``, ``trip_period``, device µs of both), ``applied``
+        currents (A), ``injected_sensors`` / ``injected_commands`` fault counts, ``error``."""
         return self._h.result()
 
     def close(self) -> dict | None:
@@ -504,6 +514,8 @@ class Device(Simulator):
         dt = float(plain.get("dt", 1e-3))
         sim_backend = self.backend == "sim"
         needs_map = sim_backend and plain.get("spring", "map") == "map"
+        if isinstance(self.backend, _UdpBackend) and not self.real_time:
+            raise ScenarioError("a UDP device keeps its own time: real_time=False is only for the 'sim' backend and drivers")
         callback = telemetry if telemetry is not None else self.telemetry
         observer = None
         if callback is not None:
@@ -512,7 +524,7 @@ class Device(Simulator):
                 _cb(TelemetryBlock(block))
 
         if isinstance(self.backend, _UdpBackend):
-            backend = self.backend._link
+            backend = (self.backend.address, self.backend.timeout)
         else:
             backend = self.backend
         data, summary, error = _core.run_device(
@@ -541,7 +553,7 @@ class Device(Simulator):
             backend=self._backend_name(),
             faults=_fault_log(channels, summary, error, driver_call, dt),
             error=error,
-            link=self.backend.link_stats() if isinstance(self.backend, _UdpBackend) else None,
+            link=summary.get("link"),
         )
         if error is None or driver_call is not None:
             return result
@@ -614,19 +626,54 @@ class RunStream:
 
 
 class _UdpBackend:
-    """A UDP device link (see :func:`connect`)."""
+    """A UDP device: its address and the host's read timeout (each run opens a fresh host socket)."""
 
-    def __init__(self, address: str, link) -> None:
+    def __init__(self, address: str, timeout: float) -> None:
+        from .protocol import parse_address
+
+        parse_address(address)  # a bad port is named before anything is sent
         self.address = address
-        self._link = link
+        self.timeout = timeout
 
-    def link_stats(self) -> dict:
-        return self._link.stats()
+    def __repr__(self) -> str:
+        return f"udp:{self.address}"
 
 
-def connect(address: str, config: _core.ActuatorConfig | None = None, device_config: Mapping | None = None, **options) -> Device:
-    """A :class:`Device` on the UDP device at ``address`` (``"HOST:PORT"``)."""
-    raise NotImplementedError("UDP devices: waiting for vssea_core::udp::UdpHardware as a runner Backend")
+def connect(
+    address: str,
+    config: _core.ActuatorConfig | str | os.PathLike | None = None,
+    device_config: Mapping | None = None,
+    **options,
+) -> Device:
+    """A :class:`Device` on the UDP device at ``address`` (``"HOST:PORT"``; ``vssea emulate`` or a
+    bench box speaking ``docs/protocol.md``).
+
+    - ``config``: the actuator (an :class:`~vssea.ActuatorConfig` or a TOML path; default the
+      paper prototype): gains, encoder scales, limits.
+    - ``device_config``: ``{"calibration": {...}, "limits": {...}, "link": {"timeout_ms": ms}}``:
+      changes to the nominal calibration (``zero_counts``, ``current_scale``, ...), to
+      :func:`default_limits`, and the host's read timeout per tick (default 0.8 ms: below the
+      1 ms period, so a lost frame costs one stale tick, not an overrun).
+    - ``options``: the other :class:`Device` options (``telemetry``, ``log_dir``, ...).
+
+    Nothing is sent until a run or a calibration starts; each then announces the host with a
+    disabling zero-current command and waits (up to 2 s) for the device's first frame.
+    """
+    if config is not None and not isinstance(config, _core.ActuatorConfig):
+        config = _core.ActuatorConfig.from_toml(os.fspath(config))
+    dc = dict(device_config or {})
+    unknown = set(dc) - {"calibration", "limits", "link"}
+    if unknown:
+        raise ScenarioError(f"device_config: unknown section(s) {sorted(unknown)}; allowed: calibration, limits, link")
+    link = dict(dc.get("link") or {})
+    timeout_ms = link.pop("timeout_ms", 0.8)
+    if link:
+        raise ScenarioError(f"device_config.link: unknown key(s) {sorted(link)}; allowed: timeout_ms")
+    if not (isinstance(timeout_ms, int | float) and math.isfinite(timeout_ms) and 0 < timeout_ms <= 10_000):
+        raise ScenarioError(f"device_config.link.timeout_ms = {timeout_ms!r} is outside the allowed range (0, 10000]")
+    options.setdefault("calibration", dc.get("calibration"))
+    options.setdefault("limits", dc.get("limits"))
+    return Device(_UdpBackend(address, timeout_ms * 1e-3), config, **options)
 
 
 def calibrate(device: Device, **options):

@@ -33,7 +33,9 @@ use vssea_core::runner::{
 };
 use vssea_core::safety::{SafetyLimits, FAULTS};
 use vssea_core::spec::ScenarioSpec;
-use vssea_core::udp::{Emulator, EmulatorOptions, LinkStats};
+use vssea_core::udp::{
+    Emulator, EmulatorOptions, FaultCounts, LinkFaults, LinkStats, UdpHardware, WatchdogTrip,
+};
 use vssea_core::ActuatorConfig as CoreConfig;
 
 create_exception!(
@@ -202,6 +204,64 @@ struct EmulatorEnd {
     applied: [f64; 2],
     /// The socket error that ended the run early, if any.
     error: Option<String>,
+    /// Faults injected: (sensor frames sent, datagrams received).
+    injected: (FaultCounts, FaultCounts),
+    /// When the watchdog tripped (if it is tripped at the end).
+    trip: Option<WatchdogTrip>,
+    /// The device period, s.
+    period: f64,
+}
+
+fn fault_counts<'py>(py: Python<'py>, c: &FaultCounts) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("frames", c.frames)?;
+    d.set_item("lost", c.lost)?;
+    d.set_item("corrupted", c.corrupted)?;
+    d.set_item("duplicated", c.duplicated)?;
+    d.set_item("reordered", c.reordered)?;
+    d.set_item("delayed", c.delayed)?;
+    Ok(d)
+}
+
+/// Link faults from a dict `{loss, corrupt_crc, duplicate, reorder (probabilities per frame),
+/// delay (s), seed}`; missing keys are zero.
+fn link_faults(name: &str, d: Option<&Bound<'_, PyDict>>) -> R<LinkFaults> {
+    let mut f = LinkFaults::default();
+    let Some(d) = d else { return Ok(f) };
+    for (k, v) in d.iter() {
+        let key: String = k.extract().map_err(Error)?;
+        let bad = |what: &str| {
+            Error(crate::sim::ScenarioError::new_err(format!(
+                "{name}.{key}: expected {what}"
+            )))
+        };
+        match key.as_str() {
+            "loss" => f.loss = v.extract().map_err(|_| bad("a probability"))?,
+            "corrupt_crc" => f.corrupt_crc = v.extract().map_err(|_| bad("a probability"))?,
+            "duplicate" => f.duplicate = v.extract().map_err(|_| bad("a probability"))?,
+            "reorder" => f.reorder = v.extract().map_err(|_| bad("a probability"))?,
+            "delay" => {
+                let s: f64 = v.extract().map_err(|_| bad("a delay in s"))?;
+                if !(s.is_finite() && (0.0..=10.0).contains(&s)) {
+                    return Err(SetupError::OutOfRange {
+                        name: "link_faults.delay",
+                        value: s,
+                        min: 0.0,
+                        max: 10.0,
+                    }
+                    .into());
+                }
+                f.delay = Duration::from_secs_f64(s);
+            }
+            "seed" => f.seed = v.extract().map_err(|_| bad("an int >= 0"))?,
+            _ => return Err(Error(crate::sim::ScenarioError::new_err(format!(
+                "{name}.{key}: unknown; one of loss, corrupt_crc, duplicate, reorder, delay, seed"
+            )))),
+        }
+    }
+    f.validate()
+        .map_err(|e| Error(crate::sim::ScenarioError::new_err(format!("{name}: {e}"))))?;
+    Ok(f)
 }
 
 fn stats_dict<'py>(py: Python<'py>, s: &LinkStats) -> PyResult<Bound<'py, PyDict>> {
@@ -213,6 +273,7 @@ fn stats_dict<'py>(py: Python<'py>, s: &LinkStats) -> PyResult<Bound<'py, PyDict
     d.set_item("dropped", s.dropped)?;
     d.set_item("missed", s.missed)?;
     d.set_item("send_errors", s.send_errors)?;
+    d.set_item("superseded", s.superseded)?;
     Ok(d)
 }
 
@@ -229,6 +290,7 @@ fn emulator_thread(
     stop: Arc<AtomicBool>,
     ready: mpsc::Sender<Result<String, (bool, String)>>,
 ) -> Option<EmulatorEnd> {
+    let opts_period = spec.dt.unwrap_or(1e-3);
     let setup = || -> Result<_, (bool, String)> {
         let sc = spec.scenario(&cfg).map_err(|e| (false, e.to_string()))?;
         let view = map.as_ref().map(|m| m.view());
@@ -266,6 +328,9 @@ fn emulator_thread(
         watchdog_tripped: emu.watchdog().tripped(),
         applied: [emu.applied().i_m1, emu.applied().i_m2],
         error,
+        injected: emu.injected(),
+        trip: emu.watchdog_trip(),
+        period: opts_period,
     })
 }
 
@@ -288,8 +353,11 @@ impl EmulatorHandle {
     /// the host controls); `map` is needed for the map spring. `watchdog_us` in `[1, 10^7]`,
     /// `command_window_us` shorter than the period; `seconds` > 0 ends after that long (the
     /// device "dies": it stops sending and receiving), `None` runs until `stop()`.
+    /// `sensor_faults` / `command_faults`: faults injected into the frames the device sends /
+    /// receives, `{loss, corrupt_crc, duplicate, reorder}` (probabilities per frame), `delay`
+    /// (s) and `seed`.
     #[new]
-    #[pyo3(signature = (config, map, spec, address, watchdog_us, command_window_us, seconds=None))]
+    #[pyo3(signature = (config, map, spec, address, watchdog_us, command_window_us, seconds=None, sensor_faults=None, command_faults=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -300,6 +368,8 @@ impl EmulatorHandle {
         watchdog_us: u64,
         command_window_us: u64,
         seconds: Option<f64>,
+        sensor_faults: Option<&Bound<'_, PyDict>>,
+        command_faults: Option<&Bound<'_, PyDict>>,
     ) -> R<Self> {
         let parsed: ScenarioSpec = serde_json::from_str(spec).map_err(|e| {
             Error(crate::sim::ScenarioError::new_err(format!(
@@ -327,6 +397,8 @@ impl EmulatorHandle {
         let opts = EmulatorOptions {
             command_window: Duration::from_micros(command_window_us),
             watchdog_timeout_us: watchdog_us,
+            sensor_faults: link_faults("sensor_faults", sensor_faults)?,
+            command_faults: link_faults("command_faults", command_faults)?,
             ..EmulatorOptions::default()
         };
         let stop = Arc::new(AtomicBool::new(false));
@@ -403,9 +475,11 @@ impl EmulatorHandle {
         Ok(done)
     }
 
-    /// After the end: `{"periods", "stats": {sent, received, bad_crc, rejected, dropped,
-    /// missed, send_errors}, "watchdog_tripped", "applied": [A, A], "error": socket error or
-    /// None}`; None while running.
+    /// After the end: `{"periods", "period" (s), "stats": {sent, received, bad_crc, rejected,
+    /// dropped, missed, send_errors, superseded}, "watchdog_tripped", "watchdog_trip": None or
+    /// {last_command_period, trip_period, last_command_us, tripped_us}, "applied": [A, A],
+    /// "injected_sensors" / "injected_commands": {frames, lost, corrupted, duplicated,
+    /// reordered, delayed}, "error": socket error or None}`; None while running.
     fn result<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
         let end = self
             .end
@@ -419,6 +493,21 @@ impl EmulatorHandle {
         d.set_item("watchdog_tripped", e.watchdog_tripped)?;
         d.set_item("applied", e.applied.to_vec())?;
         d.set_item("error", e.error)?;
+        d.set_item("period", e.period)?;
+        d.set_item("injected_sensors", fault_counts(py, &e.injected.0)?)?;
+        d.set_item("injected_commands", fault_counts(py, &e.injected.1)?)?;
+        let trip = match e.trip {
+            Some(t) => {
+                let td = PyDict::new(py);
+                td.set_item("last_command_period", t.last_command_period)?;
+                td.set_item("trip_period", t.trip_period)?;
+                td.set_item("last_command_us", t.last_command_us)?;
+                td.set_item("tripped_us", t.tripped_us)?;
+                Some(td)
+            }
+            None => None,
+        };
+        d.set_item("watchdog_trip", trip)?;
         Ok(Some(d))
     }
 }
@@ -599,6 +688,7 @@ impl Backend for PyDriver {
 enum Which<'a> {
     Sim(vssea_core::hardware::SimulatedHardware<'a>),
     Driver(PyDriver),
+    Udp(UdpHardware),
 }
 
 impl Which<'_> {
@@ -606,6 +696,7 @@ impl Which<'_> {
         match self {
             Which::Sim(b) => b,
             Which::Driver(b) => b,
+            Which::Udp(b) => b,
         }
     }
 }
@@ -704,8 +795,12 @@ fn summary_dict<'py>(py: Python<'py>, log: &RunLog) -> PyResult<Bound<'py, PyDic
 type RunOutput<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>, Option<PyErr>);
 
 /// Run the controller and references of scenario `spec` (JSON) for its duration against
-/// `backend`: `"sim"` (the simulated actuator of the spec, in process, virtual time) or a
-/// Python driver object (see the module docs of `vssea.device`). The loop runs in its own
+/// `backend`: `"sim"` (the simulated actuator of the spec, in process, virtual time), a
+/// Python driver object (see the module docs of `vssea.device`) or `(address, timeout)`: the
+/// UDP device at `address`, read timeout `timeout` s (a fresh host socket per run; the
+/// summary gets the host's `link` counters). `calibration` (JSON of
+/// `protocol::Calibration`, default the nominal one) decodes the driver's and the device's
+/// counts. The loop runs in its own
 /// thread with the GIL released; this thread wakes every `interval` s to deliver telemetry
 /// (`observer(block)`, `block` a `(len(RUN_CHANNELS), rows)` float64 array of the rows
 /// since the last call) and to check for Ctrl-C. Ctrl-C or an exception in `observer` stops
@@ -768,7 +863,38 @@ fn run_device<'py>(
         limits,
         max_consecutive_overruns,
     };
-    let mut which = if backend.extract::<&str>().is_ok_and(|b| b == "sim") {
+    let cal = match calibration {
+        Some(text) => {
+            let c: Calibration =
+                serde_json::from_str(text).map_err(|e| json_err("calibration", e))?;
+            c.validate()?;
+            c
+        }
+        None => Calibration::from_config(&cfg)?,
+    };
+    let cutoff = parsed
+        .sensors
+        .and_then(|s| s.velocity_cutoff)
+        .unwrap_or(sc.sensors.velocity_cutoff);
+    let udp: Option<(String, f64)> = backend.extract().ok();
+    let mut which = if let Some((address, timeout)) = udp {
+        if !(timeout.is_finite() && timeout > 0.0 && timeout <= 10.0) {
+            return Err(SetupError::OutOfRange {
+                name: "link.timeout",
+                value: timeout,
+                min: 0.0,
+                max: 10.0,
+            }
+            .into());
+        }
+        let decoder = SensorDecoder::new(&cfg, &cal, cutoff, sc.dt)?;
+        let hw = py
+            .detach(|| {
+                UdpHardware::connect(address.as_str(), decoder, Duration::from_secs_f64(timeout))
+            })
+            .map_err(|e| Error(PyOSError::new_err(format!("{address}: {e}"))))?;
+        Which::Udp(hw)
+    } else if backend.extract::<&str>().is_ok_and(|b| b == "sim") {
         if parsed.needs_map() && core_map.is_none() {
             return Err(SetupError::MissingMap.into());
         }
@@ -786,19 +912,6 @@ fn run_device<'py>(
                 ))));
             }
         }
-        let cal = match calibration {
-            Some(text) => {
-                let c: Calibration =
-                    serde_json::from_str(text).map_err(|e| json_err("calibration", e))?;
-                c.validate()?;
-                c
-            }
-            None => Calibration::from_config(&cfg)?,
-        };
-        let cutoff = parsed
-            .sensors
-            .and_then(|s| s.velocity_cutoff)
-            .unwrap_or(sc.sensors.velocity_cutoff);
         Which::Driver(PyDriver {
             obj: backend.clone().unbind(),
             decoder: SensorDecoder::new(&cfg, &cal, cutoff, sc.dt)?,
@@ -890,11 +1003,20 @@ fn run_device<'py>(
     });
     let log = outcome.map_err(Error)??;
     let summary = summary_dict(py, &log).map_err(Error)?;
-    if let Which::Driver(d) = &mut which {
-        if let Some((call, e)) = d.error.take() {
-            summary.set_item("driver_call", call).map_err(Error)?;
-            pending.get_or_insert(e);
+    match &mut which {
+        Which::Driver(d) => {
+            if let Some((call, e)) = d.error.take() {
+                summary.set_item("driver_call", call).map_err(Error)?;
+                pending.get_or_insert(e);
+            }
         }
+        Which::Udp(hw) => {
+            let link = stats_dict(py, &hw.stats()).map_err(Error)?;
+            link.set_item("device_status", hw.device_status().0)
+                .map_err(Error)?;
+            summary.set_item("link", link).map_err(Error)?;
+        }
+        Which::Sim(_) => {}
     }
     let out = PyArray1::from_vec(py, log.data)
         .reshape([RUN_CHANNEL_COUNT, log.capacity])
