@@ -45,7 +45,7 @@ class EmulatorProcess:
     def __exit__(self, *exc):
         if self.proc.poll() is None:
             self.proc.kill()
-            self.proc.communicate()
+        self.proc.communicate()  # reap it and close the pipes
 
 
 def test_help_and_bad_arguments_are_one_line():

@@ -1,0 +1,200 @@
+"""The whole path as a user runs it: `vssea emulate` in a second process on a free loopback port,
+the runner in this process (or in a third one) over real UDP sockets.
+
+What is asserted: end states and accounting, never timing numbers (the machine has 2 shared
+cores). Every tick of a run is in the log: ``rows == executed + missed``; every executed tick is
+fresh or stale and ``stale == host read misses``; every command the host sent reached the
+device's (faulty) link and is there either taken, lost, rejected or dropped.
+
+The 10 s comparison with the pure simulation (``fig11_stiff_slow``, 10 s: the link follows
+2 pi (1 - cos) at 0.1 Hz on the stiff spring) uses tolerances measured on this machine:
+on a punctual link (no missed deadline, no stale reading) the link angle stayed within 3e-4 ..
+1.4e-3 rad of the simulation (the currents cross the wire as f32, and the host's first
+deadline falls a fraction of a period after the device's send), so :data:`TOL_PUNCTUAL` is
+2e-3 rad (13 link-encoder counts); with some late or held commands (up to 48 missed deadlines
+in 10 s under load) it stayed within 7.5e-3 rad, so :data:`TOL_LATE` is 2.5e-2 rad. The
+device's world clock starts when the emulator starts, so the experiment has no time-dependent
+load (its reference comes from the host)."""
+
+import re
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from test_emulator import EmulatorProcess
+
+import vssea
+from vssea import device as D
+
+TOL_PUNCTUAL = 2e-3
+TOL_LATE = 2.5e-2
+SPRING = "sdm"
+EXPERIMENT = "fig11_stiff_slow"
+# The host limits that depend on a machine that keeps time: after skipped deadlines the speed
+# estimate is a multi-period difference over one period and reads several times too fast, and
+# the encoder jump limit is below what the simulated motor reaches in a step. Loosened here and
+# named, so that only the faults under test stop a run.
+LIMITS = {"max_link_speed": 100.0, "max_encoder_jump": [10**7] * 3}
+
+
+def _emulator(*args, watchdog_ms=50.0):
+    return EmulatorProcess("--spring", SPRING, "--experiment", EXPERIMENT, "--watchdog-ms", str(watchdog_ms), *args)
+
+
+def _device(address, **kw):
+    kw.setdefault("limits", LIMITS)
+    kw.setdefault("max_consecutive_overruns", 0)
+    return D.connect(address, **kw)
+
+
+def _counters(line: str, label: str) -> dict:
+    """``label`` counters from the emulator's exit line (``stats`` or ``injected into commands``)."""
+    if label == "stats":
+        part = line.split("periods; ", 1)[1].split(";", 1)[0]
+    else:
+        m = re.search(rf"injected into {label}: ([^;]*)", line)
+        part = m.group(1) if m else ""
+    return {k: int(v) for k, v in re.findall(r"(\w+) (\d+)", part)}
+
+
+def _accounting(r: D.DeviceResult):
+    s = r.summary
+    assert s["rows"] == s["executed"] + s["missed"] == r.rows
+    assert int((r["missed"] == 1).sum()) == s["missed"]
+    executed = r["missed"] == 0
+    assert int((r["fresh"][executed] == 0).sum()) == s["stale_reads"] == r.link["missed"]
+    # Commands: one per fresh executed tick, plus the announce and the safe stop.
+    assert r.link["sent"] == s["executed"] - s["stale_reads"] + 2
+
+
+def _stop(emu):
+    code, out, err = emu.stop()
+    assert code == 0, err
+    return out.strip().splitlines()[-1]
+
+
+def test_ten_second_experiment_matches_the_simulation():
+    with _emulator() as emu:
+        r = _device(emu.address).experiment(EXPERIMENT, duration=10.0)
+        last = _stop(emu)
+    assert r.completed, r.summary["stop_reason"]
+    _accounting(r)
+    s = vssea.Simulator(spring=SPRING).experiment(EXPERIMENT, duration=10.0)
+    fresh = r["fresh"] == 1
+    err = np.max(np.abs(r["meas_q_l"][fresh] - s["meas_q_l"][fresh]))
+    punctual = r.summary["missed"] == 0 and r.summary["stale_reads"] == 0
+    assert err <= (TOL_PUNCTUAL if punctual else TOL_LATE), (err, punctual, r.summary, last)
+    assert abs(r["meas_q_l"][-1] - s["meas_q_l"][-1]) <= TOL_LATE
+    assert "watchdog not tripped" in last and _counters(last, "stats")["bad_crc"] == 0
+
+
+# (emulator options, what must have been injected, the counters that must show it)
+FAULTS = {
+    "loss_10_percent": (["--loss", "0.1"], "lost", ("stale",)),
+    "delay_2_ms": (["--delay-ms", "2"], "delayed", ()),
+    "reorder": (["--reorder", "0.1"], "reordered", ("host_dropped", "device_dropped")),
+    "duplicate": (["--duplicate", "0.1"], "duplicated", ("host_dropped", "device_dropped")),
+    "corrupt_crc": (["--corrupt", "0.1"], "corrupted", ("host_bad_crc", "device_bad_crc")),
+}
+
+
+@pytest.mark.parametrize("fault", list(FAULTS))
+def test_injected_fault_ends_in_its_documented_state(fault):
+    args, injected, shows = FAULTS[fault]
+    with _emulator(*args) as emu:
+        r = _device(emu.address).experiment(EXPERIMENT, duration=2.0)
+        last = _stop(emu)
+    sensors, commands = _counters(last, "sensors"), _counters(last, "commands")
+    device = _counters(last, "stats")
+    assert sensors[injected] > 0 and commands[injected] > 0, last
+    _accounting(r)
+    # Every command the host sent entered the device's faulty link; each is taken, lost, rejected
+    # or dropped as not newer (one reordered frame may still be held back at the end).
+    assert commands["frames"] == r.link["sent"]
+    accounted = device["received"] + device["bad_crc"] + device["rejected"] + device["dropped"]
+    offered = commands["frames"] - commands["lost"] + commands["duplicated"]
+    assert offered - (1 if injected == "reordered" else 0) <= accounted <= offered, (accounted, offered, last)
+    seen = {
+        "stale": r.summary["stale_reads"],
+        "host_dropped": r.link["dropped"],
+        "device_dropped": device["dropped"],
+        "host_bad_crc": r.link["bad_crc"],
+        "device_bad_crc": device["bad_crc"],
+    }
+    assert all(seen[k] > 0 for k in shows), seen
+    # The documented end: the run completes (lost, damaged, stale and out-of-order frames are
+    # replaced by the next ones), unless the losses happen to line up into limits.max_missed_reads
+    # (5) stale readings in a row, which is link_lost and a safe stop.
+    if r.completed:
+        s = vssea.Simulator(spring=SPRING).experiment(EXPERIMENT, duration=2.0)
+        fresh = r["fresh"] == 1
+        assert np.max(np.abs(r["meas_q_l"][fresh] - s["meas_q_l"][fresh])) <= TOL_LATE
+    else:
+        assert r.summary["fault"] == "link_lost" and np.nanmax(r["stale_in_row"]) >= 5, r.summary
+
+
+def test_emulator_killed_mid_run_is_link_lost_and_a_safe_stop():
+    with _emulator() as emu:
+        dev = _device(emu.address)
+        killer = threading.Timer(0.8, emu.proc.kill)
+        killer.start()
+        try:
+            r = dev.experiment(EXPERIMENT, duration=10.0)
+        finally:
+            killer.cancel()
+    assert r.summary["stop"] == "fault" and r.summary["fault"] == "link_lost", r.summary
+    _accounting(r)
+    assert 500 < r.rows < 10000
+    ev = [f for f in r.faults if f.kind == "safety"]
+    assert [f.name for f in ev] == ["link_lost"] and ev[0].tick == r.rows - 1
+    # The fault tick sent zero current with the drivers disabled.
+    assert r["enabled"][-1] == 0 and r["i_m1_cmd"][-1] == 0 and r["i_m2_cmd"][-1] == 0
+    assert np.nanmax(r["stale_in_row"]) >= 5
+
+
+def test_runner_killed_mid_run_trips_the_emulator_watchdog():
+    # 20 ms, not the default 5: the runner must survive until it is killed on a loaded 2-core
+    # machine, where a 5 ms stall of either process trips the watchdog by itself.
+    watchdog_ms = 20.0
+    with _emulator(watchdog_ms=watchdog_ms) as emu:
+        runner = subprocess.Popen(
+            [sys.executable, "-m", "vssea.cli", "run", "fig13", "--variant", "slow", "--device", emu.address, "--out", "/tmp"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:  # wait until the run has started
+                line = runner.stdout.readline()
+                if not line or re.match(r"\s+t\s+\d", line):
+                    break
+            time.sleep(0.3)
+            assert runner.poll() is None, runner.stderr.read()
+            runner.kill()
+        finally:
+            if runner.poll() is None:
+                runner.kill()
+            runner.communicate(timeout=30)  # reap it and close the pipes
+        time.sleep(0.1)  # well past the 5 ms timeout
+        last = _stop(emu)
+    # Observed through the emulator's exit line (a status query from a new host is not answered
+    # while the device still tracks the killed host's sequence numbers).
+    m = re.search(r"last enabling command in period (\d+), currents zeroed in period (\d+)", last)
+    assert m, last
+    assert "applied currents [0.0, 0.0] A" in last
+    # Within the timeout, in device periods (a stalled emulator trips sooner, never later).
+    assert int(m.group(2)) - int(m.group(1)) <= watchdog_ms + 1, last
+
+
+def test_run_device_cli_bad_address_is_one_line():
+    r = subprocess.run(
+        [sys.executable, "-m", "vssea.cli", "run", "fig13", "--device", "127.0.0.1:notaport", "--out", "/tmp"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and "port 'notaport' is not a number" in r.stderr and "Traceback" not in r.stderr
