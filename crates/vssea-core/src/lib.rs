@@ -24,6 +24,8 @@ pub mod calibrate;
 pub mod carlson;
 pub mod config;
 pub mod control;
+#[cfg(feature = "std")]
+pub mod device;
 pub mod dynamics;
 pub mod elastica;
 pub mod error;

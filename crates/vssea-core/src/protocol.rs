@@ -609,6 +609,7 @@ pub fn decode(buf: &[u8]) -> Result<Message, FrameError> {
 /// overflow is a broken reading, caught by the host's plausibility checks, not a panic).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Calibration {
     /// Shaft angle per count `[motor 1 shaft, link, motor 2 shaft]`, rad; negative reverses
     /// an encoder's direction. From the config: `2 pi / (ppr * quadrature)`.

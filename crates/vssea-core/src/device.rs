@@ -1,0 +1,469 @@
+//! A bench's device configuration (feature `std`): which actuator, how its encoders and
+//! currents are calibrated, the host's safety limits, the homing settings and the link, as
+//! one TOML file.
+//!
+//! ```toml
+//! actuator_file = "actuator.toml"     # or an inline [actuator] table (exactly one of the two)
+//!
+//! [link]
+//! address = "127.0.0.1:5005"          # the device, IP:port
+//! period_us = 1000                    # control period, µs
+//! read_timeout_us = 500               # how long a read waits for the sensor frame, µs
+//! watchdog_timeout_us = 5000          # the device watchdog's timeout, µs
+//!
+//! [calibration]                       # optional: absent = nominal (from the actuator, no offsets)
+//! rad_per_count = [0.0015707963267948967, 0.00015707963267948965, 0.0015707963267948967]
+//! gear_ratio = 100.0
+//! zero_counts = [0, 0, 0]
+//! current_scale = [1.0, 1.0]
+//!
+//! [limits]                            # optional: absent = safety::SafetyLimits::from_config
+//! [homing]                            # optional: absent = calibrate::HomingOptions::default()
+//! ```
+//!
+//! Every table present must be complete, unknown fields are rejected, and errors name the
+//! field (`link.read_timeout_us`, `limits.max_deflection`, `calibration.rad_per_count[1]`)
+//! with the value and the allowed range, or the line and column of a TOML syntax error.
+//!
+//! Calibration lives here, not in [`ActuatorConfig`]: torque maps embed the actuator
+//! configuration they were built from and refuse any other, so recalibrating a bench (new
+//! zero offsets after every power-up) must not touch it (see [`crate::calibrate`]).
+
+use crate::calibrate::HomingOptions;
+use crate::config::{ActuatorConfig, ConfigFileError};
+use crate::fault::{check, SetupError};
+use crate::protocol::Calibration;
+use crate::safety::SafetyLimits;
+use core::fmt;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::string::String;
+
+/// The link to the device.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkConfig {
+    /// The device's UDP address, `IP:port`.
+    pub address: String,
+    /// Control period, µs, in `[10, 10^6]`.
+    pub period_us: u64,
+    /// How long a read waits for the device's sensor frame, µs, in `[1, period_us]`.
+    pub read_timeout_us: u64,
+    /// The device watchdog's timeout, µs, in `[1, 10^7]` (what the emulator is started with).
+    pub watchdog_timeout_us: u64,
+}
+
+impl LinkConfig {
+    /// Check every field.
+    pub fn validate(&self) -> Result<(), DeviceConfigError> {
+        if self.address.parse::<std::net::SocketAddr>().is_err() {
+            return Err(DeviceConfigError::Address {
+                value: self.address.clone(),
+            });
+        }
+        check("link.period_us", self.period_us as f64, 10.0, 1e6)?;
+        check(
+            "link.read_timeout_us",
+            self.read_timeout_us as f64,
+            1.0,
+            self.period_us as f64,
+        )?;
+        check(
+            "link.watchdog_timeout_us",
+            self.watchdog_timeout_us as f64,
+            1.0,
+            1e7,
+        )?;
+        Ok(())
+    }
+
+    /// The control period, s.
+    pub fn dt(&self) -> f64 {
+        self.period_us as f64 * 1e-6
+    }
+}
+
+/// The device configuration file, as written. [`DeviceConfig::resolve`] gives the
+/// [`Device`] with every default filled in.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DeviceConfig {
+    /// Path of the actuator's TOML file, relative to this file's directory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actuator_file: Option<String>,
+    /// The link.
+    pub link: LinkConfig,
+    /// The actuator, inline.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actuator: Option<ActuatorConfig>,
+    /// Encoder scales, zero offsets and current scales; `None`: nominal, uncalibrated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
+    /// Host-side safety limits; `None`: [`SafetyLimits::from_config`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limits: Option<SafetyLimits>,
+    /// Homing settings; `None`: [`HomingOptions::default`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub homing: Option<HomingOptions>,
+}
+
+/// A device configuration with every default resolved and checked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Device {
+    /// The actuator.
+    pub actuator: ActuatorConfig,
+    /// The calibration (nominal if the file has none).
+    pub calibration: Calibration,
+    /// Whether the file had a `[calibration]`.
+    pub calibrated: bool,
+    /// Safety limits.
+    pub limits: SafetyLimits,
+    /// Homing settings.
+    pub homing: HomingOptions,
+    /// The link.
+    pub link: LinkConfig,
+}
+
+/// Why a device configuration was rejected.
+#[derive(Debug)]
+pub enum DeviceConfigError {
+    /// A file could not be read or written.
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        error: std::io::Error,
+    },
+    /// The TOML is malformed, or has an unknown, missing or mistyped field.
+    Parse {
+        /// The dotted key on that line (`calibration.zero_counts`), if there is one.
+        key: Option<String>,
+        /// Line of the problem (1-based; 0 if unknown).
+        line: usize,
+        /// Column (1-based; 0 if unknown).
+        column: usize,
+        /// The parser's message (it names the field).
+        message: String,
+    },
+    /// A value is out of range (the error names the field).
+    Invalid(SetupError),
+    /// The actuator (inline `[actuator]` or `actuator_file`) is invalid.
+    Actuator(ConfigFileError),
+    /// Neither or both of `actuator_file` and `[actuator]` were given.
+    ActuatorSource {
+        /// Whether both were given (else neither).
+        both: bool,
+    },
+    /// `link.address` is not an `IP:port` address.
+    Address {
+        /// The value given.
+        value: String,
+    },
+}
+
+impl fmt::Display for DeviceConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DeviceConfigError::Io { path, error } => {
+                write!(f, "cannot access {}: {error}", path.display())
+            }
+            DeviceConfigError::Parse {
+                key,
+                line,
+                column,
+                message,
+            } => {
+                write!(
+                    f,
+                    "invalid device configuration TOML at line {line}, column {column}"
+                )?;
+                if let Some(k) = key {
+                    write!(f, " ({k})")?;
+                }
+                write!(f, ": {message}")
+            }
+            DeviceConfigError::Invalid(e) => write!(f, "invalid device configuration: {e}"),
+            DeviceConfigError::Actuator(e) => write!(f, "invalid actuator configuration: {e}"),
+            DeviceConfigError::ActuatorSource { both } => write!(
+                f,
+                "give exactly one of actuator_file and an [actuator] table ({})",
+                if *both {
+                    "both were given"
+                } else {
+                    "neither was given"
+                }
+            ),
+            DeviceConfigError::Address { value } => write!(
+                f,
+                "link.address = {value:?} is not an IP:port address (such as \"127.0.0.1:5005\")"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for DeviceConfigError {}
+
+impl From<SetupError> for DeviceConfigError {
+    fn from(e: SetupError) -> Self {
+        DeviceConfigError::Invalid(e)
+    }
+}
+
+/// 1-based line and column of byte `offset` in `text`.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = text.get(..offset.min(text.len())).unwrap_or(text);
+    let line = before.matches('\n').count() + 1;
+    let column = before.chars().rev().take_while(|&c| c != '\n').count() + 1;
+    (line, column)
+}
+
+/// The dotted key defined on the line of byte `offset`: the last `[table]` header above it
+/// and the key before the line's `=`.
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    let offset = offset.min(text.len());
+    let start = text.get(..offset)?.rfind('\n').map_or(0, |i| i + 1);
+    let line = text.get(start..)?.lines().next()?;
+    let key = line.split_once('=')?.0.trim();
+    if key.is_empty() || key.starts_with('[') {
+        return None;
+    }
+    let table = text
+        .get(..start)?
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('[') && l.ends_with(']'))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim());
+    Some(match table {
+        Some(t) => std::format!("{t}.{key}"),
+        None => key.into(),
+    })
+}
+
+impl DeviceConfig {
+    /// Parse and check a TOML document (everything but the contents of `actuator_file`,
+    /// which [`resolve`](Self::resolve) reads).
+    pub fn from_toml_str(text: &str) -> Result<Self, DeviceConfigError> {
+        let cfg: DeviceConfig = toml::from_str(text).map_err(|e| {
+            let (line, column) = e.span().map_or((0, 0), |s| line_col(text, s.start));
+            DeviceConfigError::Parse {
+                key: e.span().and_then(|s| key_at(text, s.start)),
+                line,
+                column,
+                message: e.message().into(),
+            }
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Check the structure and every value present.
+    pub fn validate(&self) -> Result<(), DeviceConfigError> {
+        match (&self.actuator_file, &self.actuator) {
+            (Some(_), Some(_)) => return Err(DeviceConfigError::ActuatorSource { both: true }),
+            (None, None) => return Err(DeviceConfigError::ActuatorSource { both: false }),
+            _ => {}
+        }
+        if let Some(a) = &self.actuator {
+            a.validate()
+                .map_err(|e| DeviceConfigError::Actuator(ConfigFileError::Invalid(e)))?;
+        }
+        self.link.validate()?;
+        if let Some(c) = &self.calibration {
+            c.validate()?;
+        }
+        if let Some(l) = &self.limits {
+            l.validate()?;
+        }
+        if let Some(h) = &self.homing {
+            h.validate()?;
+        }
+        Ok(())
+    }
+
+    /// The document as TOML (round-trips exactly through [`from_toml_str`](Self::from_toml_str)).
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).expect("a device config of plain values always serializes")
+    }
+
+    /// Fill in the defaults: read `actuator_file` relative to `base` (the file's directory),
+    /// nominal calibration, limits from the actuator at `link.period_us`, default homing.
+    pub fn resolve(&self, base: &Path) -> Result<Device, DeviceConfigError> {
+        self.validate()?;
+        let actuator = match (&self.actuator, &self.actuator_file) {
+            (Some(a), _) => *a,
+            (None, Some(file)) => {
+                let path = base.join(file);
+                let text = std::fs::read_to_string(&path)
+                    .map_err(|error| DeviceConfigError::Io { path, error })?;
+                ActuatorConfig::from_toml_str(&text).map_err(DeviceConfigError::Actuator)?
+            }
+            (None, None) => return Err(DeviceConfigError::ActuatorSource { both: false }),
+        };
+        let calibration = match self.calibration {
+            Some(c) => c,
+            None => Calibration::from_config(&actuator)?,
+        };
+        let limits = match self.limits {
+            Some(l) => l,
+            None => SafetyLimits::from_config(&actuator, self.link.dt())?,
+        };
+        Ok(Device {
+            actuator,
+            calibration,
+            calibrated: self.calibration.is_some(),
+            limits,
+            homing: self.homing.unwrap_or_default(),
+            link: self.link.clone(),
+        })
+    }
+
+    /// Read, check and resolve a device configuration file.
+    pub fn load(path: &Path) -> Result<Device, DeviceConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|error| DeviceConfigError::Io {
+            path: path.to_path_buf(),
+            error,
+        })?;
+        let cfg = DeviceConfig::from_toml_str(&text)?;
+        cfg.resolve(path.parent().unwrap_or(Path::new(".")))
+    }
+
+    /// Write the document to `path`.
+    pub fn save(&self, path: &Path) -> Result<(), DeviceConfigError> {
+        std::fs::write(path, self.to_toml_string()).map_err(|error| DeviceConfigError::Io {
+            path: path.to_path_buf(),
+            error,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::format;
+
+    fn sample() -> DeviceConfig {
+        let a = ActuatorConfig::paper_prototype();
+        let mut cal = Calibration::from_config(&a).unwrap();
+        cal.zero_counts = [12, -34, 5_678_901];
+        DeviceConfig {
+            actuator_file: None,
+            link: LinkConfig {
+                address: "127.0.0.1:5005".into(),
+                period_us: 1000,
+                read_timeout_us: 500,
+                watchdog_timeout_us: 5000,
+            },
+            actuator: Some(a),
+            calibration: Some(cal),
+            limits: Some(SafetyLimits::from_config(&a, 1e-3).unwrap()),
+            homing: Some(HomingOptions::default()),
+        }
+    }
+
+    #[test]
+    fn toml_round_trip_is_exact() {
+        let c = sample();
+        let text = c.to_toml_string();
+        assert_eq!(DeviceConfig::from_toml_str(&text).unwrap(), c);
+        let minimal = DeviceConfig {
+            actuator_file: Some("actuator.toml".into()),
+            actuator: None,
+            calibration: None,
+            limits: None,
+            homing: None,
+            ..c
+        };
+        let text = minimal.to_toml_string();
+        assert_eq!(DeviceConfig::from_toml_str(&text).unwrap(), minimal);
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let text = sample().to_toml_string();
+        let cases = [
+            (
+                "read_timeout_us = 500",
+                "read_timeout_us = 5000",
+                "link.read_timeout_us = 5000",
+            ),
+            (
+                "max_missed_reads = 5",
+                "max_missed_reads = 0",
+                "limits.max_missed_reads = 0",
+            ),
+            ("current = 0.5", "current = 5.0", "homing.current = 5"),
+            (
+                "address = \"127.0.0.1:5005\"",
+                "address = \"nowhere\"",
+                "link.address = \"nowhere\"",
+            ),
+            (
+                "gear_ratio = 100.0",
+                "gear_ratio = 0.0",
+                "calibration.gear_ratio = 0",
+            ),
+            (
+                "thickness = 0.0015",
+                "thickness = -1.0",
+                "leaf.thickness = -1",
+            ),
+            ("period_us = 1000", "perod_us = 1000", "perod_us"),
+            (
+                "zero_counts = [12, -34, 5678901]",
+                "zero_counts = [12, -34]",
+                "zero_counts",
+            ),
+        ];
+        for (from, to, want) in cases {
+            assert!(text.contains(from), "{from} not in\n{text}");
+            let e = DeviceConfig::from_toml_str(&text.replacen(from, to, 1)).unwrap_err();
+            let msg = format!("{e}");
+            assert!(msg.contains(want), "{to}: {msg}");
+        }
+        let e = DeviceConfig::from_toml_str(&text.replacen("[link]", "[link\n", 1)).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                DeviceConfigError::Parse {
+                    line: 1,
+                    column: 6,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let both = format!("actuator_file = \"a.toml\"\n{text}");
+        let e = DeviceConfig::from_toml_str(&both).unwrap_err();
+        assert!(format!("{e}").contains("both were given"), "{e}");
+    }
+
+    #[test]
+    fn resolve_reads_the_actuator_file_and_fills_defaults() {
+        let dir = std::env::temp_dir().join(format!("vssea-device-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let a = ActuatorConfig::paper_prototype();
+        a.to_toml_file(&dir.join("actuator.toml")).unwrap();
+        let c = DeviceConfig {
+            actuator_file: Some("actuator.toml".into()),
+            actuator: None,
+            calibration: None,
+            limits: None,
+            homing: None,
+            ..sample()
+        };
+        c.save(&dir.join("device.toml")).unwrap();
+        let d = DeviceConfig::load(&dir.join("device.toml")).unwrap();
+        assert_eq!(d.actuator, a);
+        assert!(!d.calibrated);
+        assert_eq!(d.calibration, Calibration::from_config(&a).unwrap());
+        assert_eq!(d.limits, SafetyLimits::from_config(&a, 1e-3).unwrap());
+        let missing = DeviceConfig {
+            actuator_file: Some("nope.toml".into()),
+            ..c
+        };
+        let e = missing.resolve(&dir).unwrap_err();
+        assert!(format!("{e}").contains("nope.toml"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,290 @@
+//! Contract: the frame decoder and the configuration loaders never panic, and every rejection
+//! is an error whose message is non-empty and says what is wrong (proptest).
+//!
+//! - `protocol::decode` on valid frames with several mutations (byte changes, insertions,
+//!   deletions, truncation), both as damaged in transit and re-sealed with a valid CRC so the
+//!   value checks are reached: every rejection names its cause (a field for value errors).
+//!   (`tests/protocol.rs` covers arbitrary bytes and single corruptions.)
+//! - `ActuatorConfig::from_toml_str` and `device::DeviceConfig::from_toml_str` on arbitrary
+//!   strings and on mutated valid documents (a value replaced, a line dropped or doubled, a key
+//!   misspelt, garbage inserted): an out-of-range value names its field, a parse error has a
+//!   message (the device loader also the line, column and key).
+//!
+//! About 5 s in a debug build.
+
+use proptest::prelude::*;
+use vssea_core::config::ConfigFileError;
+use vssea_core::device::{DeviceConfig, DeviceConfigError, LinkConfig};
+use vssea_core::protocol::{
+    decode, encode, CommandFlags, CommandFrame, DeviceStatus, FrameError, Message, Payload,
+    SensorFrame, HEADER_LEN, MAX_FRAME_LEN,
+};
+use vssea_core::ActuatorConfig;
+
+fn frames() -> Vec<Vec<u8>> {
+    let msgs = [
+        Payload::Sensors(SensorFrame {
+            counts: [123, -4567, 89_000],
+            currents: [1.5, -0.25],
+            command_seq: 77,
+            status: DeviceStatus::ENABLED,
+        }),
+        Payload::Command(CommandFrame {
+            currents: [2.0, -3.0],
+            flags: CommandFlags::ENABLE,
+        }),
+        Payload::ResetWatchdog,
+    ];
+    msgs.iter()
+        .map(|&payload| {
+            let mut buf = [0u8; MAX_FRAME_LEN];
+            let m = Message {
+                seq: 9,
+                timestamp_us: 1_000_000,
+                payload,
+            };
+            let n = encode(&m, &mut buf).unwrap();
+            buf[..n].to_vec()
+        })
+        .collect()
+}
+
+#[derive(Clone, Debug)]
+enum Edit {
+    Set(usize, u8),
+    Insert(usize, u8),
+    Delete(usize),
+    Truncate(usize),
+}
+
+fn edit() -> impl Strategy<Value = Edit> {
+    prop_oneof![
+        4 => (0usize..64, any::<u8>()).prop_map(|(i, b)| Edit::Set(i, b)),
+        1 => (0usize..64, any::<u8>()).prop_map(|(i, b)| Edit::Insert(i, b)),
+        1 => (0usize..64).prop_map(Edit::Delete),
+        1 => (0usize..64).prop_map(Edit::Truncate),
+    ]
+}
+
+fn apply(frame: &mut Vec<u8>, e: &Edit) {
+    let n = frame.len();
+    match *e {
+        Edit::Set(i, b) if n > 0 => frame[i % n] = b,
+        Edit::Insert(i, b) => frame.insert(i % (n + 1), b),
+        Edit::Delete(i) if n > 0 => {
+            frame.remove(i % n);
+        }
+        Edit::Truncate(i) => frame.truncate(i % (n + 1)),
+        _ => {}
+    }
+}
+
+/// Recompute the CRC of a frame whose header is intact enough to say where it is.
+fn reseal(frame: &mut [u8]) {
+    if frame.len() >= HEADER_LEN + 4 {
+        let end = frame.len() - 4;
+        let crc = crc32fast::hash(&frame[..end]);
+        frame[end..].copy_from_slice(&crc.to_le_bytes());
+    }
+}
+
+fn check_rejection(e: &FrameError) {
+    let msg = e.to_string();
+    assert!(msg.len() > 10, "{e:?}: {msg:?}");
+    match e {
+        FrameError::NotFinite { field, .. }
+        | FrameError::OutOfRange { field, .. }
+        | FrameError::ReservedBits { field, .. } => {
+            assert!(msg.contains(field), "{msg}");
+        }
+        _ => {}
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(10000))]
+
+    #[test]
+    fn mutated_frames_never_panic(which in 0usize..3, edits in proptest::collection::vec(edit(), 1..6), sealed in any::<bool>()) {
+        let mut f = frames()[which].clone();
+        let original = f.clone();
+        for e in &edits {
+            apply(&mut f, e);
+        }
+        if sealed {
+            reseal(&mut f);
+        }
+        match decode(&f) {
+            Ok(m) => {
+                // Accepted: it must be a valid message that encodes back to these bytes.
+                let mut buf = [0u8; MAX_FRAME_LEN];
+                let n = encode(&m, &mut buf).unwrap();
+                prop_assert_eq!(&buf[..n], &f[..]);
+                if !sealed {
+                    // Damage in transit is caught unless the edits undid themselves.
+                    prop_assert_eq!(&f, &original);
+                }
+            }
+            Err(e) => check_rejection(&e),
+        }
+    }
+}
+
+fn actuator_toml() -> String {
+    ActuatorConfig::paper_prototype().to_toml_string()
+}
+
+fn device_toml() -> String {
+    let a = ActuatorConfig::paper_prototype();
+    DeviceConfig {
+        actuator_file: None,
+        link: LinkConfig {
+            address: "127.0.0.1:5005".into(),
+            period_us: 1000,
+            read_timeout_us: 500,
+            watchdog_timeout_us: 5000,
+        },
+        actuator: Some(a),
+        calibration: Some(vssea_core::protocol::Calibration::from_config(&a).unwrap()),
+        limits: Some(vssea_core::safety::SafetyLimits::from_config(&a, 1e-3).unwrap()),
+        homing: Some(vssea_core::calibrate::HomingOptions::default()),
+    }
+    .to_toml_string()
+}
+
+#[derive(Clone, Debug)]
+enum TomlEdit {
+    /// Replace the value of line `i` by `v`.
+    Value(usize, String),
+    DropLine(usize),
+    DoubleLine(usize),
+    /// Misspell the key of line `i`.
+    Key(usize),
+    Insert(usize, String),
+}
+
+fn value() -> impl Strategy<Value = String> {
+    prop_oneof![
+        any::<f64>().prop_map(|v| format!("{v:?}")),
+        any::<i64>().prop_map(|v| v.to_string()),
+        Just("nan".to_string()),
+        Just("-inf".to_string()),
+        Just("\"text\"".to_string()),
+        Just("[1, 2]".to_string()),
+        Just("{}".to_string()),
+        Just("".to_string()),
+        "[ -~]{0,12}",
+    ]
+}
+
+fn toml_edit() -> impl Strategy<Value = TomlEdit> {
+    prop_oneof![
+        4 => (0usize..200, value()).prop_map(|(i, v)| TomlEdit::Value(i, v)),
+        1 => (0usize..200).prop_map(TomlEdit::DropLine),
+        1 => (0usize..200).prop_map(TomlEdit::DoubleLine),
+        1 => (0usize..200).prop_map(TomlEdit::Key),
+        1 => (0usize..200, "[ -~\n]{0,20}").prop_map(|(i, v)| TomlEdit::Insert(i, v)),
+    ]
+}
+
+fn mutate(text: &str, edits: &[TomlEdit]) -> String {
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    for e in edits {
+        let n = lines.len().max(1);
+        match e {
+            TomlEdit::Value(i, v) => {
+                let l = &mut lines[i % n];
+                if let Some((k, _)) = l.split_once('=') {
+                    *l = format!("{k}= {v}");
+                }
+            }
+            TomlEdit::DropLine(i) => {
+                lines.remove(i % n);
+            }
+            TomlEdit::DoubleLine(i) => {
+                let l = lines[i % n].clone();
+                lines.insert(i % n, l);
+            }
+            TomlEdit::Key(i) => {
+                let l = &mut lines[i % n];
+                if let Some((k, v)) = l.split_once('=') {
+                    *l = format!("{}x ={v}", k.trim_end());
+                }
+            }
+            TomlEdit::Insert(i, v) => lines.insert(i % n, v.clone()),
+        }
+        if lines.is_empty() {
+            lines.push(String::new());
+        }
+    }
+    lines.join("\n")
+}
+
+fn check_actuator(text: &str) {
+    match ActuatorConfig::from_toml_str(text) {
+        Ok(c) => c.validate().unwrap(),
+        Err(e) => {
+            let msg = e.to_string();
+            assert!(msg.len() > 20, "{msg:?}");
+            match e {
+                ConfigFileError::Invalid(vssea_core::ConfigError::OutOfRange { field, .. })
+                | ConfigFileError::Invalid(vssea_core::ConfigError::Inconsistent {
+                    field, ..
+                }) => assert!(msg.contains(field), "{msg}"),
+                ConfigFileError::Parse(m) => assert!(!m.is_empty()),
+                ConfigFileError::Io(_) => panic!("no I/O here"),
+            }
+        }
+    }
+}
+
+fn check_device(text: &str) {
+    match DeviceConfig::from_toml_str(text) {
+        Ok(c) => c.validate().unwrap(),
+        Err(e) => {
+            let msg = e.to_string();
+            assert!(msg.len() > 20, "{msg:?}");
+            match &e {
+                DeviceConfigError::Invalid(vssea_core::fault::SetupError::OutOfRange {
+                    name,
+                    ..
+                }) => assert!(msg.contains(name), "{msg}"),
+                DeviceConfigError::Parse { message, .. } => {
+                    assert!(!message.is_empty() && msg.contains("line"), "{msg}")
+                }
+                DeviceConfigError::Address { .. } => assert!(msg.contains("link.address")),
+                _ => {}
+            }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(2500))]
+
+    #[test]
+    fn actuator_loader_on_arbitrary_text(s in "[ -~\n\t]{0,200}") {
+        check_actuator(&s);
+    }
+
+    #[test]
+    fn actuator_loader_on_mutated_documents(edits in proptest::collection::vec(toml_edit(), 1..4)) {
+        check_actuator(&mutate(&actuator_toml(), &edits));
+    }
+
+    #[test]
+    fn device_loader_on_arbitrary_text(s in "[ -~\n\t]{0,200}") {
+        check_device(&s);
+    }
+
+    #[test]
+    fn device_loader_on_mutated_documents(edits in proptest::collection::vec(toml_edit(), 1..4)) {
+        check_device(&mutate(&device_toml(), &edits));
+    }
+}
+
+#[test]
+fn unmutated_documents_load() {
+    ActuatorConfig::from_toml_str(&actuator_toml()).unwrap();
+    DeviceConfig::from_toml_str(&device_toml()).unwrap();
+}
