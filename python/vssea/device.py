@@ -54,6 +54,7 @@ __all__ = [
     "DeviceResult",
     "Driver",
     "Emulator",
+    "CalibrationError",
     "FaultEvent",
     "RunAborted",
     "RunInterrupted",
@@ -676,9 +677,108 @@ def connect(
     return Device(_UdpBackend(address, timeout_ms * 1e-3), config, **options)
 
 
-def calibrate(device: Device, **options):
-    """Guided calibration."""
-    raise NotImplementedError("calibration: waiting for vssea_core::calibrate")
+class CalibrationError(_core.VsseaError):
+    """A calibration precondition does not hold; the message says which, in plain words."""
+
+
+def _raw_samples(device: Device, seconds: float, out):
+    """``(counts (n, 3) int64, status bits of the last sample)`` read from the backend with the drivers disabled."""
+    from . import protocol as P
+
+    if isinstance(device.backend, _UdpBackend):
+        with P.Link(device.backend.address) as link:
+            first = link.query(timeout=0.5)
+            if first is None:
+                raise CalibrationError(
+                    f"no answer from the device at {device.backend.address} within 0.5 s: is it (or vssea emulate) "
+                    "running at that address, and is no other host driving it?"
+                )
+            out(f"  the device answers: status {', '.join(first.status_names) or 'idle'}")
+            frames = [first]
+            deadline = time.monotonic() + seconds
+            while time.monotonic() < deadline:
+                f = link.receive(0.05)
+                if f is not None:
+                    frames.append(f)
+        return np.array([f.counts for f in frames], dtype=np.int64), frames[-1].status
+    counts, currents = np.zeros(3, np.int64), np.zeros(2)
+    rows, status = [], 0
+    n = max(1, round(seconds / 1e-3))
+    for _ in range(n):
+        s = device.backend.read(counts, currents)
+        device.backend.write(np.zeros(2), False)
+        status = 0 if s is None else int(s)
+        rows.append(counts.copy())
+    return np.array(rows), status
+
+
+def calibrate(device: Device, *, seconds: float = 0.2, tolerance_counts: int = 2, out=print) -> dict:
+    """Guided calibration of the encoder zeros, with the drivers disabled throughout.
+
+    Steps (each printed through ``out`` in plain words; a failed precondition raises
+    :class:`CalibrationError` saying why and what to do):
+
+    1. contact the backend (UDP: a status query; a driver: one read);
+    2. check it is safe: no e-stop, no driver or encoder fault, the watchdog not latched;
+    3. check the actuator is at rest: over ``seconds`` s no encoder moves more than
+       ``tolerance_counts`` counts (a moving or loaded link would give a wrong zero);
+    4. take the present motor-1 and link counts as zero (gear and link at 0 rad) into
+       ``device.calibration["zero_counts"]``; the motor-2 zero is kept as configured.
+
+    Roller homing against an end stop (driving motor 2 slowly until the stop) needs the core's
+    calibration routine (``vssea_core::calibrate``), which is not available yet; until then the
+    motor-2 zero comes from ``calibration={"zero_counts": [.., .., c]}``. Returns a report dict.
+    The ``"sim"`` backend needs no calibration (the simulation counts from zero).
+    """
+    from . import protocol as P
+
+    if device.backend == "sim":
+        out("simulated actuator: the nominal calibration is exact; nothing to do")
+        return {"zero_counts": [0, 0, 0], "changed": False}
+    out(f"calibrating {device._backend_name()} (drivers disabled throughout)")
+    out("step 1/4: contacting the device")
+    try:
+        counts, status = _raw_samples(device, seconds, out)
+    except CalibrationError:
+        raise
+    except Exception as e:
+        raise CalibrationError(f"the driver failed while reading: {type(e).__name__}: {e}") from e
+    out("step 2/4: checking it is safe to calibrate")
+    names = P.status_names(status)
+    for bad, why in (
+        ("estop", "the emergency stop is engaged: release it once the actuator is clear"),
+        ("driver_fault_m1", "driver 1 reports a fault: check its supply and error LED"),
+        ("driver_fault_m2", "driver 2 reports a fault: check its supply and error LED"),
+        ("encoder_fault", "an encoder reports an error: check its cable"),
+        (
+            "watchdog_tripped",
+            "the device watchdog is latched from an earlier run: check the actuator, then clear it "
+            "(vssea.protocol.Link(address).reset_watchdog())",
+        ),
+    ):
+        if bad in names:
+            out(f"  failed: {why}")
+            raise CalibrationError(why)
+    out("step 3/4: checking the actuator is at rest")
+    spread = counts.max(axis=0) - counts.min(axis=0)
+    for i, name in enumerate(("motor-1", "link", "motor-2")):
+        if spread[i] > tolerance_counts:
+            why = (
+                f"the {name} encoder moved by {int(spread[i])} counts in {seconds:g} s (allowed {tolerance_counts}): "
+                "hold the link still and remove any load, then calibrate again"
+            )
+            out(f"  failed: {why}")
+            raise CalibrationError(why)
+    zero = list(json.loads(_core.default_calibration(device.config))["zero_counts"])
+    zero = list(device.calibration.get("zero_counts", zero))
+    now = counts[-1]
+    zero[0], zero[1] = int(now[0]), int(now[1])
+    device.calibration["zero_counts"] = zero
+    out(
+        f"step 4/4: gear and link at 0 rad: zero counts motor 1 {zero[0]}, link {zero[1]}; motor 2 kept at "
+        f"{zero[2]} (roller homing needs the core's calibration, not available yet)"
+    )
+    return {"zero_counts": zero, "changed": True, "samples": len(counts), "spread_counts": spread.tolist()}
 
 
 def simulated_driver(simulator: Simulator | None = None, spec: Mapping | None = None, experiment: str | None = None, **overrides):
