@@ -1,0 +1,102 @@
+//! The real-time runner against the emulated device over loopback UDP (the emulator in a
+//! thread of this process, or a device at `--addr`), or against the simulated actuator in
+//! process (`--in-process`), then the timing report: period, lateness, compute and I/O
+//! (p50 / p99 / p99.9 / max), overruns, missed deadlines and stale readings, and for the
+//! emulated actuator the largest difference from the pure simulation.
+//!
+//! ```text
+//! cargo run --release -p vssea-core --example run_loopback -- [SECONDS] [--addr IP:PORT] [--in-process]
+//! ```
+//! The experiment is a link-position swing (1 - cos, 0.3 rad, 0.5 Hz) at 400 Nm/rad with the
+//! small deflection spring; the runner uses the default options (overruns fault after 10 in a
+//! row, link loss after 5 stale readings). With `--addr` the device must run that scenario's
+//! actuator (`examples/emulate.rs` runs it at rest with the rollers at the soft end).
+
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+use vssea_core::control::Mode;
+use vssea_core::dynamics::SpringModel;
+use vssea_core::profile::Profile;
+use vssea_core::protocol::{Calibration, SensorDecoder};
+use vssea_core::runner::{self, simulated_backend, RunOptions, TimingReport};
+use vssea_core::sim::{self, Scenario};
+use vssea_core::udp::{Emulator, EmulatorOptions, UdpHardware};
+use vssea_core::ActuatorConfig;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let seconds: f64 = args
+        .iter()
+        .find(|a| !a.starts_with("--") && a.parse::<f64>().is_ok())
+        .map_or(10.0, |s| s.parse().unwrap_or(10.0));
+    let addr = args
+        .iter()
+        .position(|a| a == "--addr")
+        .and_then(|i| args.get(i + 1).cloned());
+    let in_process = args.iter().any(|a| a == "--in-process");
+
+    let cfg = ActuatorConfig::paper_prototype();
+    let mut sc = Scenario::new(&cfg, Mode::LinkPosition, seconds);
+    sc.plant.spring = SpringModel::SmallDeflection;
+    sc.reference = Profile::OneMinusCos {
+        offset: 0.0,
+        amplitude: 0.3,
+        frequency: 0.5,
+        start: 0.05,
+        cycles: f64::INFINITY,
+    };
+    sc.stiffness = Profile::Constant(400.0);
+    let opts = RunOptions::default();
+    let stop = AtomicBool::new(false);
+
+    let log = if in_process {
+        let mut hw = simulated_backend(&cfg, None, &sc)?;
+        runner::run(&cfg, &sc, &mut hw, &opts, &stop, &mut |_| true)?
+    } else {
+        let cal = Calibration::from_config(&cfg)?;
+        let dec = SensorDecoder::new(&cfg, &cal, sc.sensors.velocity_cutoff, sc.dt)?;
+        let timeout = Duration::from_micros(500);
+        match addr {
+            Some(a) => {
+                let mut hw = UdpHardware::connect(a.as_str(), dec, timeout)?;
+                let log = runner::run(&cfg, &sc, &mut hw, &opts, &stop, &mut |_| true)?;
+                println!("host link: {:?}", hw.stats());
+                log
+            }
+            None => {
+                let device = simulated_backend(&cfg, None, &sc)?;
+                let mut emu = Emulator::bind(device, "127.0.0.1:0", EmulatorOptions::default())?;
+                let mut hw = UdpHardware::connect(emu.local_addr()?, dec, timeout)?;
+                let dev_stop = AtomicBool::new(false);
+                let (log, dev) = std::thread::scope(|s| {
+                    let t = s.spawn(|| emu.run(None, &dev_stop).map(|_| emu.stats()));
+                    let log = runner::run(&cfg, &sc, &mut hw, &opts, &stop, &mut |_| true);
+                    dev_stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                    (log, t.join().expect("emulator thread"))
+                });
+                println!("host link: {:?}\ndevice link: {:?}", hw.stats(), dev?);
+                log?
+            }
+        }
+    };
+    let s = log.summary;
+    println!(
+        "{} rows ({} executed + {} missed) in {:.3?}: {}",
+        s.rows, s.executed, s.missed, s.elapsed, s.stop
+    );
+    print!("{}", TimingReport::of(&log));
+    if s.rows > 0 {
+        let want = sim::run(&cfg, None, &sc)?;
+        let (a, b) = (
+            log.channel("meas_q_l").unwrap(),
+            want.channel("meas_q_l").unwrap(),
+        );
+        let fresh = log.channel("fresh").unwrap();
+        let err = (0..s.rows)
+            .filter(|&k| fresh[k] == 1.0)
+            .map(|k| (a[k] - b[k]).abs())
+            .fold(0.0, f64::max);
+        println!("max |q_l - q_l(sim)| over fresh rows: {err:.3e} rad");
+    }
+    Ok(())
+}
