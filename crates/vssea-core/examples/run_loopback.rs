@@ -5,8 +5,9 @@
 //! emulated actuator the largest difference from the pure simulation.
 //!
 //! ```text
-//! cargo run --release -p vssea-core --example run_loopback -- [SECONDS] [--addr IP:PORT] [--in-process]
+//! cargo run --release -p vssea-core --example run_loopback -- [SECONDS] [--addr IP:PORT] [--in-process] [--watchdog-us N]
 //! ```
+//! `--watchdog-us` sets the in-thread emulator's watchdog (default 5000).
 //! The experiment is a link-position swing (1 - cos, 0.3 rad, 0.5 Hz) at 400 Nm/rad with the
 //! small deflection spring; the runner uses the default options (overruns fault after 10 in a
 //! row, link loss after 5 stale readings). With `--addr` the device must run that scenario's
@@ -34,6 +35,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .position(|a| a == "--addr")
         .and_then(|i| args.get(i + 1).cloned());
     let in_process = args.iter().any(|a| a == "--in-process");
+    let watchdog_timeout_us = args
+        .iter()
+        .position(|a| a == "--watchdog-us")
+        .and_then(|i| args.get(i + 1))
+        .map_or(Ok(vssea_core::protocol::DEFAULT_WATCHDOG_US), |s| s.parse())?;
 
     let cfg = ActuatorConfig::paper_prototype();
     let mut sc = Scenario::new(&cfg, Mode::LinkPosition, seconds);
@@ -65,7 +71,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             None => {
                 let device = simulated_backend(&cfg, None, &sc)?;
-                let mut emu = Emulator::bind(device, "127.0.0.1:0", EmulatorOptions::default())?;
+                let emu_opts = EmulatorOptions {
+                    watchdog_timeout_us,
+                    ..EmulatorOptions::default()
+                };
+                let mut emu = Emulator::bind(device, "127.0.0.1:0", emu_opts)?;
                 let mut hw = UdpHardware::connect(emu.local_addr()?, dec, timeout)?;
                 let dev_stop = AtomicBool::new(false);
                 let (log, dev) = std::thread::scope(|s| {

@@ -175,6 +175,15 @@ pub trait Backend {
         Ok(())
     }
 
+    /// When the sample for the first tick arrived, if the backend has its own clock (a
+    /// device that sends on its own period). The runner then schedules tick `k` at
+    /// `epoch - lead + k dt`, so that each read starts just before the device's frame
+    /// arrives. Default `None`: the runner's clock starts after `prepare`.
+    #[cfg(feature = "std")]
+    fn epoch(&self) -> Option<std::time::Instant> {
+        None
+    }
+
     /// Sample every sensor for control tick `tick` (once per executed tick; ticks increase,
     /// gaps are deadlines the runner skipped).
     fn sample(&mut self, tick: u64) -> Result<Reading, BackendError>;

@@ -6,7 +6,9 @@
 //! # The loop
 //!
 //! Tick `k` is due at `start + k * dt` (absolute deadlines: lateness never accumulates into
-//! drift). With [`Pacing::RealTime`] the thread sleeps until `spin` before the deadline, then
+//! drift). `start` is when `prepare` returns, or, for a backend with its own clock (the UDP
+//! device: [`Backend::epoch`]), [`RunOptions::lead`] before its first frame arrived, so each
+//! tick starts just before the device's frame and answers inside its command window. With [`Pacing::RealTime`] the thread sleeps until `spin` before the deadline, then
 //! spins until it (a sleep overshoots by tens of µs; the spin takes the rest). Each tick then
 //! runs `sample -> safety check -> controller -> safety check -> apply`, timestamps each part,
 //! writes one row of [`RUN_CHANNELS`] into the caller's buffer (channel-major, like
@@ -80,6 +82,10 @@ pub struct RunOptions {
     /// Consecutive overrun or missed ticks that raise [`SafetyFault::Overruns`]; 0 disables
     /// the check. Default 10 (10 ms at 1 kHz, twice the device watchdog's timeout).
     pub max_consecutive_overruns: u32,
+    /// For a backend with its own clock ([`Backend::epoch`]): how long before the device's
+    /// frame is due each tick starts, so the read waits for it and the command answers within
+    /// the device's command window. Default 200 µs (the window is 500 µs).
+    pub lead: Duration,
 }
 
 impl Default for RunOptions {
@@ -89,6 +95,7 @@ impl Default for RunOptions {
             spin: Duration::from_micros(100),
             limits: None,
             max_consecutive_overruns: 10,
+            lead: Duration::from_micros(200),
         }
     }
 }
@@ -471,7 +478,11 @@ pub fn run_into<B: Backend + ?Sized>(
         summary.stop = StopReason::Backend(e);
         return Ok(summary);
     }
-    let start = Instant::now();
+    let start = match guard.0.epoch() {
+        // Tick k is due `lead` before the device's k-th frame arrives.
+        Some(epoch) if real_time => epoch.checked_sub(opts.lead).unwrap_or(epoch),
+        _ => Instant::now(),
+    };
     let deadline = |k: u64| start + Duration::from_nanos(period_ns.saturating_mul(k));
     let mut prev_start: Option<Instant> = None;
     let mut late_in_row = 0u32;

@@ -636,6 +636,7 @@ pub struct UdpHardware {
     enable: bool,
     tick: u64,
     fresh: bool,
+    epoch: Option<Instant>,
     stats: LinkStats,
     t0: Instant,
 }
@@ -674,6 +675,7 @@ impl UdpHardware {
             enable: false,
             tick: 0,
             fresh: false,
+            epoch: None,
             stats: LinkStats::default(),
             t0: Instant::now(),
         };
@@ -833,17 +835,52 @@ impl Hardware for UdpHardware {
 }
 
 impl Backend for UdpHardware {
-    /// Waits up to [`PREPARE_TIMEOUT`] for the device's first frame.
+    /// Waits up to [`PREPARE_TIMEOUT`] for the device's first frame, discards the frames
+    /// already waiting (counted as superseded), then spins until the next one arrives and
+    /// takes that instant as the [`epoch`](Backend::epoch): the phase of the device's clock.
+    /// That frame stays queued for the first tick.
     fn prepare(&mut self) -> Result<(), BackendError> {
-        match self.wait_for_device(PREPARE_TIMEOUT) {
-            Ok(true) => Ok(()),
-            Ok(false) => Err(BackendError::NotReady {
+        let link = |e: io::Error| BackendError::Link {
+            os_error: e.raw_os_error().unwrap_or(-1),
+        };
+        if !self.wait_for_device(PREPARE_TIMEOUT).map_err(link)? {
+            return Err(BackendError::NotReady {
                 what: "no sensor frame from the device within 2 s: is it running, at this address?",
-            }),
-            Err(e) => Err(BackendError::Link {
-                os_error: e.raw_os_error().unwrap_or(-1),
-            }),
+            });
         }
+        let mut buf = [0u8; 2048];
+        let now = Instant::now();
+        while let Some((n, _)) = recv_until(&self.socket, &mut buf, now).map_err(link)? {
+            if self.take(&buf[..n]).is_some() {
+                self.stats.superseded += 1;
+            }
+        }
+        // Spin (no sleep: a sleep would blur the phase) for the next frame, up to 2 s.
+        let deadline = Instant::now() + PREPARE_TIMEOUT;
+        loop {
+            match self.socket.peek(&mut buf) {
+                Ok(_) => {
+                    self.epoch = Some(Instant::now());
+                    return Ok(());
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::WouldBlock | io::ErrorKind::ConnectionRefused
+                    ) => {}
+                Err(e) => return Err(link(e)),
+            }
+            if Instant::now() >= deadline {
+                return Err(BackendError::NotReady {
+                    what: "the device stopped sending after its first frame",
+                });
+            }
+            std::hint::spin_loop();
+        }
+    }
+
+    fn epoch(&self) -> Option<Instant> {
+        self.epoch
     }
 
     fn sample(&mut self, _tick: u64) -> Result<Reading, BackendError> {
