@@ -13,7 +13,8 @@ overrun, missed and stale counts of a run (default 60 s of fig11_stiff_slow, the
 the start after the deadline. Overrun: a tick that ended after the next deadline; missed: a
 deadline skipped (never caught up); stale: an executed tick without a new sample. The runner's
 overrun fault is off (``max_consecutive_overruns=0``) so every run lasts its whole duration, and
-the speed / encoder-jump limits are loosened as in ``tests/test_device_udp.py``.
+the speed / encoder-jump limits are loosened as in ``tests/test_device_udp.py`` and ``link_lost``
+needs 50 stale readings in a row (the emulator's watchdog is 50 ms).
 
     python benches/timing_report.py [--seconds 60] [--paths sim,udp,driver,py-udp] [--json out.json]
 """
@@ -35,7 +36,10 @@ from vssea import protocol as P
 
 EXPERIMENT = "fig11_stiff_slow"
 SPRING = "sdm"
-LIMITS = {"max_link_speed": 100.0, "max_encoder_jump": [10**7] * 3}
+# Loosened so that a loaded machine's stalls are measured, not stopped: speed and encoder-jump
+# limits as in the tests, and 50 stale readings in a row (50 ms; the emulator's watchdog is
+# 50 ms too) before link_lost.
+LIMITS = {"max_link_speed": 100.0, "max_encoder_jump": [10**7] * 3, "max_missed_reads": 50}
 
 
 class LinkDriver:

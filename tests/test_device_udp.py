@@ -198,3 +198,38 @@ def test_run_device_cli_bad_address_is_one_line():
         timeout=60,
     )
     assert r.returncode == 2 and "port 'notaport' is not a number" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_calibrate_then_run_on_the_same_emulator():
+    """Guided calibration over UDP (a tool host), then a run (a runner host) is heard by the device."""
+    lines = []
+    with _emulator() as emu:
+        dev = _device(emu.address)
+        rep = dev.calibrate(out=lines.append)
+        r = dev.experiment(EXPERIMENT, duration=0.5)
+        _stop(emu)
+    assert rep["changed"] and rep["zero_counts"][:2] == [0, 0]  # the emulated actuator starts at 0 rad
+    assert dev.calibration["zero_counts"] == rep["zero_counts"]
+    assert [ln.split(":")[0] for ln in lines if ln.startswith("step")] == [f"step {i}/4" for i in range(1, 5)]
+    assert r.completed, r.summary
+
+
+def test_calibrate_says_why_it_fails():
+    dev = _device("127.0.0.1:9")  # nothing listens there
+    with pytest.raises(D.CalibrationError, match="no answer from the device at 127.0.0.1:9"):
+        dev.calibrate(out=lambda s: None)
+
+    class Moving:
+        def __init__(self):
+            self.k = 0
+
+        def read(self, counts, currents):
+            self.k += 1
+            counts[:] = (0, 5 * self.k, 90000)
+            currents[:] = 0.0
+
+        def write(self, currents, enable):
+            assert not enable
+
+    with pytest.raises(D.CalibrationError, match="the link encoder moved by .* hold the link still"):
+        D.Device(Moving()).calibrate(out=lambda s: None)
