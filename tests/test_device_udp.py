@@ -200,36 +200,32 @@ def test_run_device_cli_bad_address_is_one_line():
     assert r.returncode == 2 and "port 'notaport' is not a number" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_calibrate_then_run_on_the_same_emulator():
-    """Guided calibration over UDP (a tool host), then a run (a runner host) is heard by the device."""
+def test_calibration_homes_against_vssea_emulate_and_the_next_run_uses_it():
+    """The core's guided calibration over UDP against ``vssea emulate`` whose encoders count from
+    power-up offsets (its world at rest, rollers at the soft end stop); then a run on a second
+    emulator with the same offsets reads the calibrated angles. Two emulators: the emulator
+    serves one host session (request 6 in /tmp/issue5-py-requests.md)."""
+    offset = (123_456, -98_765, 4_242_424)
+    args = ("--spring", SPRING, "--watchdog-ms", "50", "--encoder-offset", ",".join(map(str, offset)))
     lines = []
-    with _emulator() as emu:
+    with EmulatorProcess(*args) as emu:
         dev = _device(emu.address)
-        rep = dev.calibrate(out=lines.append)
-        r = dev.experiment(EXPERIMENT, duration=0.5)
-        _stop(emu)
-    assert rep["changed"] and rep["zero_counts"][:2] == [0, 0]  # the emulated actuator starts at 0 rad
-    assert dev.calibration["zero_counts"] == rep["zero_counts"]
+        cal, rep = dev.calibrate(out=lines.append)[:2]
+        last = _stop(emu)
+    assert cal["zero_counts"][:2] == list(offset[:2]) and abs(cal["zero_counts"][2] - offset[2]) <= 2, cal
+    assert rep["stop"] == "max" and rep["backed_off"], rep
     assert [ln.split(":")[0] for ln in lines if ln.startswith("step")] == [f"step {i}/4" for i in range(1, 5)]
+    assert dev.calibration == cal and "applied currents [0.0, 0.0] A" in last, last
+    with EmulatorProcess(*args) as emu:
+        r = _device(emu.address, calibration=cal).experiment("fig13_fast", duration=0.5)
+        _stop(emu)
     assert r.completed, r.summary
+    cfg = vssea.ActuatorConfig.paper_prototype()
+    assert abs(r["meas_q_l"][0]) < 1e-3 and abs(r["meas_x_r"][0] - cfg["rollers.max"]) < 1e-3
 
 
-def test_calibrate_says_why_it_fails():
+def test_calibration_without_a_device_says_so():
     dev = _device("127.0.0.1:9")  # nothing listens there
-    with pytest.raises(D.CalibrationError, match="no answer from the device at 127.0.0.1:9"):
+    with pytest.raises(vssea.CalibrationError, match="no sensor frame from the device within 2 s") as e:
         dev.calibrate(out=lambda s: None)
-
-    class Moving:
-        def __init__(self):
-            self.k = 0
-
-        def read(self, counts, currents):
-            self.k += 1
-            counts[:] = (0, 5 * self.k, 90000)
-            currents[:] = 0.0
-
-        def write(self, currents, enable):
-            assert not enable
-
-    with pytest.raises(D.CalibrationError, match="the link encoder moved by .* hold the link still"):
-        D.Device(Moving()).calibrate(out=lambda s: None)
+    assert e.value.name == "backend"

@@ -9,6 +9,7 @@ from __future__ import annotations
 from . import analysis, device, elastica, experiments, protocol, results
 from ._core import ActuatorConfig, ConfigError, ElasticaError, MapError, Pid, VsseaError
 from ._core import __version__ as _core_version
+from .device import CalibrationError, DeviceConfig, DeviceConfigError
 from .mechanics import TorqueMap, Vsam
 from .results import ResultFileError, Run
 from .simulation import CHANNELS, EXPERIMENTS, ScenarioError, SimResult, Simulator, profiles
@@ -19,7 +20,10 @@ __all__ = [
     "CHANNELS",
     "EXPERIMENTS",
     "ActuatorConfig",
+    "CalibrationError",
     "ConfigError",
+    "DeviceConfig",
+    "DeviceConfigError",
     "ElasticaError",
     "MapError",
     "Pid",

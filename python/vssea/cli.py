@@ -131,7 +131,12 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
     from . import experiments as E
 
     params = exp.params(mode, variant, **_settings(args.set))
-    cfg = E.simulator_for(params, _config(args.config)).config
+    if args.device_config:
+        if any(k.startswith("config.") for k in params):
+            raise VsseaError("--set config.*: the actuator of a device configuration file is what it is; edit the file instead")
+        cfg = _config(args.config) if args.config else None
+    else:
+        cfg = E.simulator_for(params, _config(args.config)).config
     shown = [0.0]
 
     def progress(block):
@@ -145,10 +150,7 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
             )
 
     options = {"log_dir": args.out, "telemetry": None if args.quiet else progress}
-    if args.device == "sim":
-        dev = D.Device("sim", cfg, **options)
-    else:
-        dev = D.connect(args.device, cfg, {"link": {"timeout_ms": args.timeout_ms}}, **options)
+    dev = _device(args, cfg, **options)
     kwargs = E.run_kwargs(dev, exp, params)
 
     def term(signum, frame):
@@ -164,7 +166,8 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
         signal.signal(signal.SIGTERM, previous)
     os.makedirs(args.out, exist_ok=True)
     base = os.path.join(args.out, exp.label(mode, variant).replace("/", "_") + "_device")
-    data, side = r.save(base, dev.config)
+    run = r.to_run(dev.config, experiment=exp.name, mode=mode, variant=variant, params=params)
+    data, side = run.save(base)
     print(f"{r!r}\n- stop: {r.summary['stop_reason']}\n- data: {data}\n- metadata: {side}")
     for f in r.faults:
         if f.kind != "control":
@@ -175,11 +178,52 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
     return 0 if r.completed else 1
 
 
+def _device(args: argparse.Namespace, cfg, **options):
+    """The device of ``--device ADDR|sim`` and ``--device-config FILE`` (``--timeout-ms`` overrides its read timeout)."""
+    from . import device as D
+
+    if args.device_config:
+        dc = D.DeviceConfig.from_toml(args.device_config)
+        if args.timeout_ms is not None:
+            link = dc.link
+            link["read_timeout_us"] = max(1, round(args.timeout_ms * 1e3))
+            dc.link = link
+        if args.device == "sim":
+            return D.Device("sim", cfg, device_config=dc, **options)
+        return D.connect(args.device, cfg, dc, **options)
+    if args.device == "sim":
+        return D.Device("sim", cfg, **options)
+    timeout_ms = 0.8 if args.timeout_ms is None else args.timeout_ms
+    return D.connect(args.device, cfg, {"link": {"timeout_ms": timeout_ms}}, **options)
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    """``vssea calibrate --device ADDR|sim [--device-config FILE] [--save]``: the core's guided calibration."""
+    from . import device as D
+
+    if not (args.device or args.device_config):
+        raise VsseaError("give --device HOST:PORT (or sim) and/or --device-config FILE")
+    if args.save and not args.device_config:
+        raise VsseaError("--save writes into the --device-config FILE: give one")
+    cfg = _config(args.config) if (args.config or not args.device_config) else None
+    homing = _settings(args.homing)
+    dev = _device(args, cfg)
+    try:
+        cal, report = dev.calibrate(homing=homing, save=bool(args.save))[:2]
+    except D.CalibrationError as e:
+        print(f"vssea: calibration failed ({e.name}): {e}", file=sys.stderr)
+        return 1
+    print("calibration: " + ", ".join(f"{k} {v}" for k, v in cal.items()))
+    if not args.save:
+        print("(not saved: --save writes it into the --device-config file)")
+    return 0
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from . import experiments as E
 
     exp, mode, variant = E.resolve(args.experiment, args.mode, args.variant)
-    if args.device:
+    if args.device or args.device_config:
         return _cmd_run_device(args, exp, mode, variant)
     run = E.run(exp.name, mode, variant, config=_config(args.config), **_settings(args.set))
     os.makedirs(args.out, exist_ok=True)
@@ -261,6 +305,16 @@ def _spring_arg(text: str):
     raise argparse.ArgumentTypeError(f"{text!r}: expected map, sdm, sdm_eq11 or linear:K with K > 0 (Nm/rad)")
 
 
+def _counts_arg(text: str) -> tuple[int, int, int]:
+    try:
+        counts = tuple(int(c) for c in text.split(","))
+    except ValueError:
+        counts = ()
+    if len(counts) != 3:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected three comma-separated integer counts (motor 1, link, motor 2)")
+    return counts
+
+
 def _cmd_emulate(args: argparse.Namespace) -> int:
     import json
     import signal
@@ -294,6 +348,7 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         seconds=args.seconds or None,
         sensor_faults=faults if args.faults_on in ("sensors", "both") else None,
         command_faults=dict(faults, seed=args.fault_seed + 1) if args.faults_on in ("commands", "both") else None,
+        encoder_offset=args.encoder_offset,
     )
     print(f"vssea emulator on {emu.address}", flush=True)
     # SIGTERM and Ctrl-C both end the run at a period boundary; the counters are printed.
@@ -382,9 +437,38 @@ def _parser() -> argparse.ArgumentParser:
         help="run on a device through the real-time runner: HOST:PORT of a UDP device (vssea emulate), or 'sim' for the "
         "simulated actuator in process; exit code 1 if the run ended early (fault, lost link)",
     )
-    r.add_argument("--timeout-ms", type=float, default=0.8, help="with --device ADDR: the host's read timeout per tick, ms")
+    r.add_argument(
+        "--device-config",
+        metavar="FILE",
+        help="device configuration TOML (actuator, [link], [calibration], [limits], [homing]); its [link] address is "
+        "used unless --device is given",
+    )
+    r.add_argument(
+        "--timeout-ms", type=float, default=None, help="with --device ADDR: the host's read timeout per tick, ms (default 0.8)"
+    )
     r.add_argument("--quiet", action="store_true", help="with --device: no progress lines")
     r.set_defaults(func=_cmd_run)
+
+    ca = sub.add_parser(
+        "calibrate",
+        help="guided calibration of a device: preconditions, gear/link zero, roller homing against the end stop",
+        description="The core's guided calibration (docs/runner.md): checks the device is enabled, fault-free and at "
+        "rest, zeroes the gear and link encoders, homes the rollers against the end stop for the motor-2 zero. "
+        "Exit code 1 with the reason in plain words if it fails.",
+    )
+    ca.add_argument("--device", metavar="ADDR", help="HOST:PORT of a UDP device (vssea emulate), or 'sim'")
+    ca.add_argument("--device-config", metavar="FILE", help="device configuration TOML (its [link] address unless --device)")
+    ca.add_argument("--config", help="actuator configuration TOML (default: the device configuration's, or the paper prototype)")
+    ca.add_argument("--save", action="store_true", help="write the calibration into the --device-config file's [calibration]")
+    ca.add_argument(
+        "--homing",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="change a homing setting (repeatable), e.g. current=0.3",
+    )
+    ca.add_argument("--timeout-ms", type=float, default=None, help="the host's read timeout per tick, ms (default 0.8)")
+    ca.set_defaults(func=_cmd_calibrate)
 
     ex = sub.add_parser("experiments", help="list the experiments with their modes, variants and paper defaults")
     ex.set_defaults(func=_cmd_experiments)
@@ -400,9 +484,7 @@ def _parser() -> argparse.ArgumentParser:
 
     ds = sub.add_parser("datasheet", help="the VSA datasheet (Grioli et al.) and the paper's Table I row, computed")
     ds.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
-    ds.add_argument(
-        "--out", help="also write DIR/datasheet.md, datasheet.json, the families and tables as CSV and the figures"
-    )
+    ds.add_argument("--out", help="also write DIR/datasheet.md, datasheet.json, the families and tables as CSV and the figures")
     ds.add_argument("--no-plots", action="store_true", help="with --out: no PNG figures")
     ds.set_defaults(func=_cmd_datasheet)
 
@@ -439,6 +521,14 @@ def _parser() -> argparse.ArgumentParser:
         help="which direction the faults act on: the sensor frames sent, the commands received, or both (default)",
     )
     fi.add_argument("--fault-seed", type=int, default=1, help="seed of the fault generator (default 1)")
+    em.add_argument(
+        "--encoder-offset",
+        type=_counts_arg,
+        default=None,
+        metavar="A,B,C",
+        help="counts added to the raw encoder counts (motor 1, link, motor 2): encoders that count from power-up, so "
+        "the host must calibrate (default 0,0,0)",
+    )
     em.set_defaults(func=_cmd_emulate)
     return p
 

@@ -40,7 +40,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -55,11 +55,15 @@ __all__ = [
     "Driver",
     "Emulator",
     "CalibrationError",
+    "CalibrationResult",
+    "DeviceConfig",
+    "DeviceConfigError",
     "FaultEvent",
     "RunAborted",
     "RunInterrupted",
     "RunStream",
     "connect",
+    "default_homing",
     "default_limits",
     "simulated_driver",
     "experiment_spec",
@@ -76,6 +80,20 @@ _DOCS = {n: d for n, _, d in RUN_CHANNELS}
 _FAULT_NAME = {c: n for c, n, _ in SAFETY_FAULTS}
 _FAULT_DOC = {c: d for c, _, d in SAFETY_FAULTS}
 _INDEX = {n: i for i, (n, _, _) in enumerate(RUN_CHANNELS)}
+
+#: A bench's device configuration file (``vssea_core::device::DeviceConfig``, TOML): the actuator
+#: (``actuator_file`` or ``[actuator]``), ``[link]``, optional ``[calibration]``, ``[limits]``,
+#: ``[homing]``. ``DeviceConfig.from_toml(path)``, ``.to_toml(path)``, ``.resolve()``, and the
+#: sections as properties (dicts; assign a complete dict or None). See ``docs/runner.md``.
+DeviceConfig = _core.DeviceConfig
+#: A device configuration was rejected (a :class:`vssea.ConfigError`): names the field with its
+#: value and range, or the line, column and key of a TOML error.
+DeviceConfigError = _core.DeviceConfigError
+#: The guided calibration failed (a :class:`vssea.VsseaError`): the message is the core's
+#: plain-words reason, ``.name`` its stable name (``no_motion``, ``wrong_direction``,
+#: ``travel_too_long``, ``not_at_rest``, ``not_enabled``, ``watchdog_tripped``, ``device_fault``,
+#: ``no_readings``, ``timeout``, ``backend``).
+CalibrationError = _core.CalibrationError
 
 
 def world_spec(simulator: Simulator, experiment: str | None = None, spec: Mapping | None = None, **overrides) -> dict:
@@ -122,6 +140,9 @@ class Emulator:
       sends / the datagrams it receives: ``{"loss", "corrupt_crc", "duplicate", "reorder"}``
       (probabilities per frame, in that order), ``"delay"`` (s, added to every frame), ``"seed"``
       (the generator's, so a run's pattern is reproducible per frame).
+    - ``encoder_offset``: counts ``(motor 1, link, motor 2)`` added to the raw counts the device
+      sends (incremental encoders count from where they were powered up), so the host must
+      calibrate (:meth:`Device.calibrate`) before the angles mean anything.
     """
 
     def __init__(
@@ -136,6 +157,7 @@ class Emulator:
         seconds: float | None = None,
         sensor_faults: Mapping | None = None,
         command_faults: Mapping | None = None,
+        encoder_offset: tuple[int, int, int] | None = None,
     ) -> None:
         sim = simulator if simulator is not None else Simulator()
         world = world_spec(sim, experiment, spec)
@@ -153,8 +175,10 @@ class Emulator:
             seconds,
             dict(sensor_faults) if sensor_faults else None,
             dict(command_faults) if command_faults else None,
+            _offset(encoder_offset),
         )
         self.world = world
+        self.encoder_offset = tuple(encoder_offset) if encoder_offset is not None else (0, 0, 0)
 
     @property
     def address(self) -> str:
@@ -187,6 +211,20 @@ class Emulator:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _offset(offset) -> list[int] | None:
+    if offset is None:
+        return None
+    try:
+        out = [int(c) for c in offset]
+    except (TypeError, ValueError):
+        raise ScenarioError(f"encoder_offset = {offset!r}: expected three integer counts (motor 1, link, motor 2)") from None
+    if len(out) != 3 or any(not (-(2**62) <= c <= 2**62) for c in out):
+        raise ScenarioError(
+            f"encoder_offset = {offset!r}: expected three integer counts in [-2^62, 2^62] (motor 1, link, motor 2)"
+        )
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -227,6 +265,29 @@ def default_limits(config: _core.ActuatorConfig | None = None, dt: float = 1e-3)
     ``max_missed_reads`` (consecutive stale readings before ``link_lost``)."""
     cfg = config if config is not None else _core.ActuatorConfig.paper_prototype()
     return json.loads(_core.default_limits(cfg, dt))
+
+
+def default_homing() -> dict:
+    """The core's default calibration settings (``vssea_core::calibrate::HomingOptions``):
+    ``toward`` (``"max"``: the soft end stop ``rollers.max``, or ``"min"``), ``current`` A (motor 2
+    while homing), ``stall_speed`` rad/s and ``stall_time`` s (the stop is reached), ``move_timeout``
+    s (no motion -> back off once, then fail), ``min_motion`` m, ``backoff`` m, ``rest_time`` s and
+    ``rest_speed`` rad/s (the at-rest check), ``timeout`` s (the whole procedure)."""
+    return json.loads(_core.default_homing())
+
+
+class CalibrationResult(NamedTuple):
+    """What :meth:`Device.calibrate` found: ``cal, report = dev.calibrate()``."""
+
+    calibration: dict
+    """The complete calibration (``rad_per_count``, ``gear_ratio``, ``zero_counts``,
+    ``current_scale``), as the ``[calibration]`` table of a device configuration file."""
+    report: dict
+    """``zero_counts``, ``stop_counts`` (motor 2 at the stop), ``stop`` (``"max"`` / ``"min"``),
+    ``stop_position`` m, ``travel`` m (toward the stop), ``backed_off``, ``rest_speed`` (largest
+    ``|w_g|``, ``|w_l|`` during the at-rest check, rad/s), ``ticks``, ``duration`` s."""
+    saved: str | None = None
+    """The device configuration file the calibration was written into, if any."""
 
 
 @dataclass(frozen=True)
@@ -315,8 +376,20 @@ class DeviceResult:
             f"overruns={s['overruns']}, stop={s['stop']!r}, fault={s['fault']!r})"
         )
 
-    def to_run(self, config: _core.ActuatorConfig | None = None):
-        """As a :class:`vssea.results.Run` (``source`` = the backend; the summary in ``params["device"]``)."""
+    def to_run(
+        self,
+        config: _core.ActuatorConfig | None = None,
+        *,
+        experiment: str | None = None,
+        mode: str | None = None,
+        variant: str | None = None,
+        params: Mapping | None = None,
+    ):
+        """As a :class:`vssea.results.Run`: every :data:`RUN_CHANNELS` channel with its unit (the
+        names shared with a simulated run mean the same thing; the timing channels ``period``,
+        ``lateness``, ``compute``, ``read_io``, ``write_io``, ``overrun``, ``missed`` are added),
+        ``source`` = ``device:<backend>``; ``params`` = the experiment's parameters plus
+        ``params["device"]`` (the summary, timing and fault log) and ``params["link"]``."""
         from .results import Run
 
         meta = {k: v for k, v in self.summary.items() if k != "timing"}
@@ -324,13 +397,19 @@ class DeviceResult:
         meta["fault_log"] = [vars(f) for f in self.faults]
         if self.error is not None:
             meta["error"] = f"{type(self.error).__name__}: {self.error}"
+        p = dict(params or {})
+        p.update(device=meta, link=self.link or {})
         return Run(
             channels={n: np.array(a) for n, a in self.channels.items()},
             units=dict(_UNITS),
             descriptions=dict(_DOCS),
-            params={"device": meta, "link": self.link or {}},
+            experiment=experiment,
+            mode=mode,
+            variant=variant,
+            params=p,
             spec=self.spec,
             config_toml=config.to_toml_string() if config is not None else "",
+            seed=int((self.spec.get("sensors") or {}).get("seed", 0) or 0),
             faults=tuple(dict.fromkeys(f.name for f in self.faults)),
             source=f"device:{self.backend}",
         )
@@ -427,8 +506,12 @@ class Device(Simulator):
       ``spring`` only matters for the ``"sim"`` backend's plant).
     - ``calibration``: changes to the nominal calibration (``zero_counts`` [counts x 3],
       ``current_scale`` [A per wire A x 2], ``rad_per_count`` [rad x 3], ``gear_ratio``);
-      :meth:`calibrate` sets ``zero_counts``.
+      :meth:`calibrate` replaces it with the complete calibration it finds.
     - ``limits``: changes to :func:`default_limits` (host safety limits).
+    - ``homing``: changes to :func:`default_homing` (what :meth:`calibrate` uses).
+    - ``device_config``: a :class:`DeviceConfig` (or its TOML path): the actuator (when ``config``
+      is not given), the calibration, limits and homing of the file (unless given here), and the
+      file :meth:`calibrate` saves into (``save=True``).
     - ``real_time``: pace on absolute 1 ms deadlines (default); False: free-run (virtual time,
       ``"sim"`` backend only makes sense).
     - ``max_consecutive_overruns``: overrun-or-missed ticks in a row that fault (0: never; default 10).
@@ -446,14 +529,26 @@ class Device(Simulator):
         *,
         calibration: Mapping | None = None,
         limits: Mapping | None = None,
+        homing: Mapping | None = None,
+        device_config: DeviceConfig | str | os.PathLike | None = None,
         real_time: bool = True,
         spin_us: float = 100.0,
         max_consecutive_overruns: int = 10,
         telemetry: Callable[[TelemetryBlock], object] | None = None,
         telemetry_interval: float = 0.05,
         log_dir: str | os.PathLike | None = None,
+        _period: float | None = None,
     ) -> None:
+        dc = _device_config(device_config)
+        if dc is not None:
+            r = dc.resolve()
+            config = _same_actuator(config, r["actuator"])
+            calibration = calibration if calibration is not None else r["calibration"]
+            limits = limits if limits is not None else dc.limits
+            homing = homing if homing is not None else r["homing"]
         super().__init__(config, map=map, spring=spring)
+        self.device_config = dc
+        self._period = _period
         if not (backend == "sim" or isinstance(backend, Driver) or isinstance(backend, _UdpBackend)):
             raise TypeError(
                 f"backend must be 'sim', a Driver (read(counts, currents), write(currents, enable)) or "
@@ -462,6 +557,7 @@ class Device(Simulator):
         self.backend = backend
         self.calibration = dict(calibration or {})
         self.limits = dict(limits or {})
+        self.homing = dict(homing or {})
         self.real_time = bool(real_time)
         self.spin_us = float(spin_us)
         self.max_consecutive_overruns = int(max_consecutive_overruns)
@@ -497,6 +593,16 @@ class Device(Simulator):
             base[k] = v
         return json.dumps(_encode(base, "limits"))
 
+    def _homing_json(self, changes: Mapping) -> str:
+        base = default_homing()
+        for k, v in changes.items():
+            if k not in base:
+                raise ScenarioError(f"homing.{k}: unknown field; one of {', '.join(base)}")
+            base[k] = v
+        if base["toward"] not in ("max", "min"):
+            raise ScenarioError(f"homing.toward = {base['toward']!r}: expected 'max' (rollers.max, the soft end) or 'min'")
+        return json.dumps(_encode(base, "homing"))
+
     def run_spec(self, spec: Mapping, *, telemetry: Callable[[TelemetryBlock], object] | None = None, _stop=None) -> DeviceResult:
         """Run a scenario spec on the backend in real time (the controller, references and
         stiffness schedule of the spec; its load, wall and initial state are the world's: the
@@ -513,6 +619,11 @@ class Device(Simulator):
         if not isinstance(plain, dict):
             raise ScenarioError(f"a scenario spec is a mapping, got {type(spec).__name__}")
         dt = float(plain.get("dt", 1e-3))
+        if self._period is not None and not math.isclose(dt, self._period, rel_tol=1e-9):
+            raise ScenarioError(
+                f"the scenario's dt = {dt} s differs from the device's link.period_us = {self._period * 1e6:g} µs: "
+                f"run it with dt={self._period} or change the device configuration"
+            )
         sim_backend = self.backend == "sim"
         needs_map = sim_backend and plain.get("spring", "map") == "map"
         if isinstance(self.backend, _UdpBackend) and not self.real_time:
@@ -579,9 +690,117 @@ class Device(Simulator):
         loop early (``break``, an exception) stops the run safely."""
         return RunStream(self, spec)
 
-    def calibrate(self, **options):
-        """Guided calibration of the encoder zeros (see :func:`calibrate`)."""
-        return calibrate(self, **options)
+    def calibrate(
+        self,
+        *,
+        homing: Mapping | None = None,
+        save: bool | str | os.PathLike = False,
+        out: Callable[[str], object] | None = print,
+        world: str | Mapping | None = None,
+        encoder_offset: tuple[int, int, int] | None = None,
+    ) -> CalibrationResult:
+        """Guided calibration by the core (``vssea_core::calibrate``), with the loop in Rust and the
+        GIL released, on this device's backend:
+
+        1. preconditions for ``homing["rest_time"]`` s with the drivers enabled at zero current:
+           fresh readings, the device enabled, no watchdog trip, no driver, encoder or e-stop fault,
+           gear and link at rest (no load on the link: the spring is relaxed);
+        2. gear and link zero at their present counts;
+        3. roller homing: motor 2 at ``homing["current"]`` A toward the ``homing["toward"]`` end stop
+           (backing off first if it starts there) until it stalls;
+        4. motor-2 zero, so that ``x_r`` reads the stop's configured position; motor 2 left at zero
+           current, disabled (the backend's safe stop ends every exit).
+
+        ``homing`` changes :attr:`homing` for this call (see :func:`default_homing`). Each step is
+        printed through ``out`` (None: quiet). On success the complete calibration replaces
+        :attr:`calibration` (used by the following runs) and is returned with the report; ``save``
+        (True: this device's configuration file; or a path) writes it into the device
+        configuration's ``[calibration]``. A failure raises :class:`CalibrationError` with the
+        core's plain-words reason (``.name``: its stable name); Ctrl-C stops it safely and raises.
+
+        The ``"sim"`` backend calibrates the simulated actuator of ``world`` (an experiment name or a
+        scenario spec; default at rest with the rollers at the soft end stop) whose encoders count
+        from ``encoder_offset``; its runs simulate exact sensors and do not use the calibration.
+        """
+        say = out if out is not None else (lambda line: None)
+        changes = dict(self.homing)
+        changes.update(homing or {})
+        homing_json = self._homing_json(changes)
+        h = json.loads(homing_json)
+        dt = self._period if self._period is not None else 1e-3
+        world_json = map_raw = None
+        if self.backend == "sim":
+            if isinstance(world, str):
+                plain = world_spec(self, experiment=world)
+            else:
+                plain = world_spec(self, spec=world)
+            dt = float(plain.get("dt", dt))
+            world_json = json.dumps(plain)
+            map_raw = self.map._raw if plain.get("spring", "map") == "map" else None
+        elif world is not None or encoder_offset is not None:
+            raise ScenarioError("world and encoder_offset describe the simulated actuator: only for the 'sim' backend")
+        if isinstance(self.backend, _UdpBackend):
+            backend = (self.backend.address, self.backend.timeout)
+        else:
+            backend = self.backend
+        say(
+            f"calibrating {self._backend_name()}: preconditions, gear and link zero, roller homing toward the "
+            f"{h['toward']} end stop at {h['current']:g} A (at most {h['timeout']:g} s)"
+        )
+        try:
+            cal_json, report = _core.calibrate_device(
+                self.config,
+                backend,
+                self._calibration_json(),
+                homing_json,
+                dt,
+                self.real_time,
+                world_json,
+                map_raw,
+                _offset(encoder_offset),
+            )
+        except CalibrationError as e:
+            say(f"  failed ({e.name}): {e}")
+            raise
+        cal = json.loads(cal_json)
+        z = report["zero_counts"]
+        g, l = report["rest_speed"]
+        say(
+            f"step 1/4: preconditions held for {h['rest_time']:g} s: readings fresh, drivers enabled, no fault; "
+            f"at rest (|w_g| <= {g:.3g}, |w_l| <= {l:.3g} rad/s, limit {h['rest_speed']:g})"
+        )
+        say(f"step 2/4: gear and link zero: motor-1 count {z[0]}, link count {z[1]}")
+        backed = f"backed off {h['backoff'] * 1e3:g} mm first (it started at the stop), then " if report["backed_off"] else ""
+        say(
+            f"step 3/4: roller homing: {backed}travelled {report['travel'] * 1e3:.2f} mm to the {report['stop']} end stop "
+            f"(motor-2 count {report['stop_counts']})"
+        )
+        say(
+            f"step 4/4: motor-2 zero: count {z[2]}, so x_r reads {report['stop_position'] * 1e3:g} mm at the stop; "
+            f"done in {report['duration']:.3f} s, motor 2 at zero current, disabled"
+        )
+        self.calibration = dict(cal)
+        saved = None
+        if save:
+            saved = self._save_calibration(cal, None if save is True else save)
+            say(f"saved the calibration into {saved}")
+        return CalibrationResult(cal, report, saved)
+
+    def _save_calibration(self, cal: dict, path) -> str:
+        dc = self.device_config
+        if dc is None:
+            if path is None:
+                raise ScenarioError("save=True needs a device configuration file (device_config=...); or give save=PATH")
+            if not isinstance(self.backend, _UdpBackend):
+                raise ScenarioError("save=PATH writes a device configuration for a UDP device; this device has no address")
+            dc = DeviceConfig(
+                self.backend.address,
+                actuator=self.config,
+                read_timeout_us=max(1, round(self.backend.timeout * 1e6)),
+            )
+            self.device_config = dc
+        dc.calibration = cal
+        return os.fspath(dc.to_toml(None if path is None else os.fspath(path)))
 
 
 class RunStream:
@@ -640,26 +859,62 @@ class _UdpBackend:
         return f"udp:{self.address}"
 
 
+def _device_config(dc) -> DeviceConfig | None:
+    if dc is None or isinstance(dc, DeviceConfig):
+        return dc
+    if isinstance(dc, str | os.PathLike):
+        return DeviceConfig.from_toml(os.fspath(dc))
+    raise TypeError(f"device_config must be a vssea.DeviceConfig or the path of its TOML file, got {type(dc).__name__}")
+
+
+def _same_actuator(config, actuator: _core.ActuatorConfig) -> _core.ActuatorConfig:
+    """The device configuration's actuator; ``config``, if given too, must be the same."""
+    if config is None:
+        return actuator
+    if not isinstance(config, _core.ActuatorConfig):
+        config = _core.ActuatorConfig.from_toml(os.fspath(config))
+    if config != actuator:
+        raise DeviceConfigError(
+            "the actuator given (config) differs from the device configuration's (actuator_file / [actuator]): give one of them"
+        )
+    return config
+
+
 def connect(
-    address: str,
+    address: str | None = None,
     config: _core.ActuatorConfig | str | os.PathLike | None = None,
-    device_config: Mapping | None = None,
+    device_config: DeviceConfig | str | os.PathLike | Mapping | None = None,
     **options,
 ) -> Device:
     """A :class:`Device` on the UDP device at ``address`` (``"HOST:PORT"``; ``vssea emulate`` or a
     bench box speaking ``docs/protocol.md``).
 
+    - ``device_config``: a :class:`DeviceConfig` or the path of its TOML file: the actuator, the
+      link (``address`` when none is given here, ``period_us``, ``read_timeout_us``), the
+      calibration, limits and homing; :meth:`Device.calibrate` with ``save=True`` writes the new
+      calibration back into that file. Or a dict ``{"calibration": {...}, "limits": {...},
+      "link": {"timeout_ms": ms}}``: changes to the nominal calibration, to :func:`default_limits`,
+      and the host's read timeout per tick (default 0.8 ms: below the 1 ms period, so a lost frame
+      costs one stale tick, not an overrun).
     - ``config``: the actuator (an :class:`~vssea.ActuatorConfig` or a TOML path; default the
-      paper prototype): gains, encoder scales, limits.
-    - ``device_config``: ``{"calibration": {...}, "limits": {...}, "link": {"timeout_ms": ms}}``:
-      changes to the nominal calibration (``zero_counts``, ``current_scale``, ...), to
-      :func:`default_limits`, and the host's read timeout per tick (default 0.8 ms: below the
-      1 ms period, so a lost frame costs one stale tick, not an overrun).
-    - ``options``: the other :class:`Device` options (``telemetry``, ``log_dir``, ...).
+      paper prototype, or the device configuration's, which it must then equal).
+    - ``options``: the other :class:`Device` options (``telemetry``, ``log_dir``, ``homing``, ...).
 
     Nothing is sent until a run or a calibration starts; each then announces the host with a
     disabling zero-current command and waits (up to 2 s) for the device's first frame.
     """
+    if device_config is not None and not isinstance(device_config, Mapping):
+        dc = _device_config(device_config)
+        link = dc.link
+        return Device(
+            _UdpBackend(address or link["address"], link["read_timeout_us"] * 1e-6),
+            config,
+            device_config=dc,
+            _period=link["period_us"] * 1e-6,
+            **options,
+        )
+    if address is None:
+        raise ScenarioError("connect() needs the device's address, or a device configuration with [link] address")
     if config is not None and not isinstance(config, _core.ActuatorConfig):
         config = _core.ActuatorConfig.from_toml(os.fspath(config))
     dc = dict(device_config or {})
@@ -675,110 +930,6 @@ def connect(
     options.setdefault("calibration", dc.get("calibration"))
     options.setdefault("limits", dc.get("limits"))
     return Device(_UdpBackend(address, timeout_ms * 1e-3), config, **options)
-
-
-class CalibrationError(_core.VsseaError):
-    """A calibration precondition does not hold; the message says which, in plain words."""
-
-
-def _raw_samples(device: Device, seconds: float, out):
-    """``(counts (n, 3) int64, status bits of the last sample)`` read from the backend with the drivers disabled."""
-    from . import protocol as P
-
-    if isinstance(device.backend, _UdpBackend):
-        with P.Link(device.backend.address) as link:
-            first = link.query(timeout=0.5)
-            if first is None:
-                raise CalibrationError(
-                    f"no answer from the device at {device.backend.address} within 0.5 s: is it (or vssea emulate) "
-                    "running at that address, and is no other host driving it?"
-                )
-            out(f"  the device answers: status {', '.join(first.status_names) or 'idle'}")
-            frames = [first]
-            deadline = time.monotonic() + seconds
-            while time.monotonic() < deadline:
-                f = link.receive(0.05)
-                if f is not None:
-                    frames.append(f)
-        return np.array([f.counts for f in frames], dtype=np.int64), frames[-1].status
-    counts, currents = np.zeros(3, np.int64), np.zeros(2)
-    rows, status = [], 0
-    n = max(1, round(seconds / 1e-3))
-    for _ in range(n):
-        s = device.backend.read(counts, currents)
-        device.backend.write(np.zeros(2), False)
-        status = 0 if s is None else int(s)
-        rows.append(counts.copy())
-    return np.array(rows), status
-
-
-def calibrate(device: Device, *, seconds: float = 0.2, tolerance_counts: int = 2, out=print) -> dict:
-    """Guided calibration of the encoder zeros, with the drivers disabled throughout.
-
-    Steps (each printed through ``out`` in plain words; a failed precondition raises
-    :class:`CalibrationError` saying why and what to do):
-
-    1. contact the backend (UDP: a status query; a driver: one read);
-    2. check it is safe: no e-stop, no driver or encoder fault, the watchdog not latched;
-    3. check the actuator is at rest: over ``seconds`` s no encoder moves more than
-       ``tolerance_counts`` counts (a moving or loaded link would give a wrong zero);
-    4. take the present motor-1 and link counts as zero (gear and link at 0 rad) into
-       ``device.calibration["zero_counts"]``; the motor-2 zero is kept as configured.
-
-    Roller homing against an end stop (driving motor 2 slowly until the stop) needs the core's
-    calibration routine (``vssea_core::calibrate``), which is not available yet; until then the
-    motor-2 zero comes from ``calibration={"zero_counts": [.., .., c]}``. Returns a report dict.
-    The ``"sim"`` backend needs no calibration (the simulation counts from zero).
-    """
-    from . import protocol as P
-
-    if device.backend == "sim":
-        out("simulated actuator: the nominal calibration is exact; nothing to do")
-        return {"zero_counts": [0, 0, 0], "changed": False}
-    out(f"calibrating {device._backend_name()} (drivers disabled throughout)")
-    out("step 1/4: contacting the device")
-    try:
-        counts, status = _raw_samples(device, seconds, out)
-    except CalibrationError:
-        raise
-    except Exception as e:
-        raise CalibrationError(f"the driver failed while reading: {type(e).__name__}: {e}") from e
-    out("step 2/4: checking it is safe to calibrate")
-    names = P.status_names(status)
-    for bad, why in (
-        ("estop", "the emergency stop is engaged: release it once the actuator is clear"),
-        ("driver_fault_m1", "driver 1 reports a fault: check its supply and error LED"),
-        ("driver_fault_m2", "driver 2 reports a fault: check its supply and error LED"),
-        ("encoder_fault", "an encoder reports an error: check its cable"),
-        (
-            "watchdog_tripped",
-            "the device watchdog is latched from an earlier run: check the actuator, then clear it "
-            "(vssea.protocol.Link(address).reset_watchdog())",
-        ),
-    ):
-        if bad in names:
-            out(f"  failed: {why}")
-            raise CalibrationError(why)
-    out("step 3/4: checking the actuator is at rest")
-    spread = counts.max(axis=0) - counts.min(axis=0)
-    for i, name in enumerate(("motor-1", "link", "motor-2")):
-        if spread[i] > tolerance_counts:
-            why = (
-                f"the {name} encoder moved by {int(spread[i])} counts in {seconds:g} s (allowed {tolerance_counts}): "
-                "hold the link still and remove any load, then calibrate again"
-            )
-            out(f"  failed: {why}")
-            raise CalibrationError(why)
-    zero = list(json.loads(_core.default_calibration(device.config))["zero_counts"])
-    zero = list(device.calibration.get("zero_counts", zero))
-    now = counts[-1]
-    zero[0], zero[1] = int(now[0]), int(now[1])
-    device.calibration["zero_counts"] = zero
-    out(
-        f"step 4/4: gear and link at 0 rad: zero counts motor 1 {zero[0]}, link {zero[1]}; motor 2 kept at "
-        f"{zero[2]} (roller homing needs the core's calibration, not available yet)"
-    )
-    return {"zero_counts": zero, "changed": True, "samples": len(counts), "spread_counts": spread.tolist()}
 
 
 def simulated_driver(simulator: Simulator | None = None, spec: Mapping | None = None, experiment: str | None = None, **overrides):

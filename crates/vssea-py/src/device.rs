@@ -15,11 +15,18 @@ use pyo3::exceptions::{PyOSError, PyRuntimeError, PyTypeError};
 use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+use vssea_core::calibrate::{
+    calibrate, CalibrationError as CoreCalibrationError, CalibrationReport, EndStop, HomingOptions,
+};
 use vssea_core::control::Commands;
+use vssea_core::device::{
+    DeviceConfig as CoreDeviceConfig, DeviceConfigError as CoreDeviceConfigError, LinkConfig,
+};
 use vssea_core::fault::SetupError;
 use vssea_core::hardware::{Backend, BackendError, Reading};
 use vssea_core::map::TorqueMap as CoreMap;
@@ -32,6 +39,7 @@ use vssea_core::runner::{
     RUN_CHANNEL_COUNT,
 };
 use vssea_core::safety::{SafetyLimits, FAULTS};
+use vssea_core::sensors::SensorOptions;
 use vssea_core::spec::ScenarioSpec;
 use vssea_core::udp::{
     Emulator, EmulatorOptions, FaultCounts, LinkFaults, LinkStats, UdpHardware, WatchdogTrip,
@@ -254,9 +262,11 @@ fn link_faults(name: &str, d: Option<&Bound<'_, PyDict>>) -> R<LinkFaults> {
                 f.delay = Duration::from_secs_f64(s);
             }
             "seed" => f.seed = v.extract().map_err(|_| bad("an int >= 0"))?,
-            _ => return Err(Error(crate::sim::ScenarioError::new_err(format!(
+            _ => {
+                return Err(Error(crate::sim::ScenarioError::new_err(format!(
                 "{name}.{key}: unknown; one of loss, corrupt_crc, duplicate, reorder, delay, seed"
-            )))),
+            ))))
+            }
         }
     }
     f.validate()
@@ -287,6 +297,7 @@ fn emulator_thread(
     addr: String,
     opts: EmulatorOptions,
     ticks: Option<u64>,
+    encoder_offset: [i64; 3],
     stop: Arc<AtomicBool>,
     ready: mpsc::Sender<Result<String, (bool, String)>>,
 ) -> Option<EmulatorEnd> {
@@ -294,7 +305,9 @@ fn emulator_thread(
     let setup = || -> Result<_, (bool, String)> {
         let sc = spec.scenario(&cfg).map_err(|e| (false, e.to_string()))?;
         let view = map.as_ref().map(|m| m.view());
-        let hw = runner::simulated_backend(&cfg, view, &sc).map_err(|e| (false, e.to_string()))?;
+        let hw = runner::simulated_backend(&cfg, view, &sc)
+            .map_err(|e| (false, e.to_string()))?
+            .with_encoder_offset(encoder_offset);
         let opts = EmulatorOptions {
             period: Duration::from_secs_f64(sc.dt),
             ..opts
@@ -355,9 +368,11 @@ impl EmulatorHandle {
     /// device "dies": it stops sending and receiving), `None` runs until `stop()`.
     /// `sensor_faults` / `command_faults`: faults injected into the frames the device sends /
     /// receives, `{loss, corrupt_crc, duplicate, reorder}` (probabilities per frame), `delay`
-    /// (s) and `seed`.
+    /// (s) and `seed`. `encoder_offset` (counts: motor 1, link, motor 2) is added to the raw
+    /// counts the device sends, as an incremental encoder counts from where it was powered up,
+    /// so the host must calibrate (`SimulatedHardware::with_encoder_offset`).
     #[new]
-    #[pyo3(signature = (config, map, spec, address, watchdog_us, command_window_us, seconds=None, sensor_faults=None, command_faults=None))]
+    #[pyo3(signature = (config, map, spec, address, watchdog_us, command_window_us, seconds=None, sensor_faults=None, command_faults=None, encoder_offset=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -370,7 +385,9 @@ impl EmulatorHandle {
         seconds: Option<f64>,
         sensor_faults: Option<&Bound<'_, PyDict>>,
         command_faults: Option<&Bound<'_, PyDict>>,
+        encoder_offset: Option<[i64; 3]>,
     ) -> R<Self> {
+        let encoder_offset = encoder_offset.unwrap_or([0; 3]);
         let parsed: ScenarioSpec = serde_json::from_str(spec).map_err(|e| {
             Error(crate::sim::ScenarioError::new_err(format!(
                 "invalid emulator world spec: {e}"
@@ -406,7 +423,19 @@ impl EmulatorHandle {
         let flag = stop.clone();
         let thread = std::thread::Builder::new()
             .name("vssea-emulator".into())
-            .spawn(move || emulator_thread(cfg, map, parsed, address, opts, ticks, flag, tx))
+            .spawn(move || {
+                emulator_thread(
+                    cfg,
+                    map,
+                    parsed,
+                    address,
+                    opts,
+                    ticks,
+                    encoder_offset,
+                    flag,
+                    tx,
+                )
+            })
             .map_err(|e| Error(PyOSError::new_err(e.to_string())))?;
         let answer = py.detach(move || rx.recv());
         match answer {
@@ -862,6 +891,7 @@ fn run_device<'py>(
         spin: Duration::from_secs_f64(spin_us * 1e-6),
         limits,
         max_consecutive_overruns,
+        ..RunOptions::default()
     };
     let cal = match calibration {
         Some(text) => {
@@ -1123,6 +1153,565 @@ impl SimulatedActuator {
     }
 }
 
+// ---------------------------------------------------------------------------------------------
+// Guided calibration (`vssea_core::calibrate`)
+
+create_exception!(
+    _core,
+    CalibrationError,
+    VsseaError,
+    "The guided calibration failed. The message is the core's plain-words reason; `.name` is its \
+stable name (`no_motion`, `wrong_direction`, `travel_too_long`, `not_at_rest`, `not_enabled`, \
+`watchdog_tripped`, `device_fault`, `no_readings`, `timeout`, `backend`, `stopped`)."
+);
+
+fn end_stop_name(s: EndStop) -> &'static str {
+    match s {
+        EndStop::Max => "max",
+        EndStop::Min => "min",
+    }
+}
+
+fn report_dict<'py>(
+    py: Python<'py>,
+    r: &CalibrationReport,
+    dt: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("zero_counts", r.zero_counts.to_vec())?;
+    d.set_item("stop_counts", r.stop_counts)?;
+    d.set_item("stop", end_stop_name(r.stop))?;
+    d.set_item("stop_position", r.stop_position)?;
+    d.set_item("travel", r.travel)?;
+    d.set_item("backed_off", r.backed_off)?;
+    d.set_item("rest_speed", r.rest_speed.to_vec())?;
+    d.set_item("ticks", r.ticks)?;
+    d.set_item("duration", r.ticks as f64 * dt)?;
+    Ok(d)
+}
+
+/// A core calibration failure as a Python exception: set-up errors (a field out of range)
+/// as the usual `ScenarioError` / `ConfigError` naming the field; every other failure as
+/// `CalibrationError` with the core's reason and `.name`; `cause` (the driver's exception)
+/// becomes its `__cause__`.
+fn calibration_error(py: Python<'_>, e: CoreCalibrationError, cause: Option<PyErr>) -> Error {
+    if let CoreCalibrationError::Setup(s) = e {
+        return s.into();
+    }
+    let err = CalibrationError::new_err(e.to_string());
+    let _ = err.value(py).setattr("name", e.name());
+    if let Some(c) = cause {
+        err.set_cause(py, Some(c));
+    }
+    Error(err)
+}
+
+/// The default homing settings (`calibrate::HomingOptions::default()`), as JSON (`homing.*`:
+/// A, rad/s, s, m).
+#[pyfunction]
+fn default_homing() -> R<String> {
+    serde_json::to_string(&HomingOptions::default()).map_err(|e| json_err("homing", e))
+}
+
+/// Run the core's guided calibration (`vssea_core::calibrate::calibrate`: preconditions, gear
+/// and link zero, roller homing against the end stop, motor-2 zero) against `backend`:
+/// `"sim"` (the simulated actuator of the scenario spec `world`, JSON, in process; `map` for
+/// the map spring; `encoder_offset` adds power-up offsets to its raw counts), a Python driver,
+/// or `(address, timeout)`: the UDP device at `address` with read timeout `timeout` s.
+/// `calibration` (JSON of `protocol::Calibration`, default nominal) gives the scales; its zero
+/// offsets are replaced. `homing` is the JSON of `HomingOptions` (default the core's). `dt` is
+/// the control period, s; `real_time` paces it on absolute deadlines (a UDP device always).
+///
+/// The procedure runs in its own thread with the GIL released; this thread wakes every
+/// `interval` s for Ctrl-C (which stops it safely and is raised). The backend is stopped safely
+/// on every exit. Returns `(calibration JSON, report dict)`; raises `CalibrationError` with the
+/// core's reason, or `ScenarioError` for a field out of range.
+#[pyfunction]
+#[pyo3(signature = (config, backend, calibration=None, homing=None, dt=1e-3, real_time=true, world=None, map=None, encoder_offset=None, stop=None, interval=0.05))]
+#[allow(clippy::too_many_arguments)]
+fn calibrate_device<'py>(
+    py: Python<'py>,
+    config: PyRef<'py, ActuatorConfig>,
+    backend: &Bound<'py, PyAny>,
+    calibration: Option<&str>,
+    homing: Option<&str>,
+    dt: f64,
+    real_time: bool,
+    world: Option<&str>,
+    map: Option<PyRef<'py, TorqueMap>>,
+    encoder_offset: Option<[i64; 3]>,
+    stop: Option<PyRef<'py, StopFlag>>,
+    interval: f64,
+) -> R<(String, Bound<'py, PyDict>)> {
+    let cfg = config.0;
+    let cal = match calibration {
+        Some(text) => {
+            let c: Calibration =
+                serde_json::from_str(text).map_err(|e| json_err("calibration", e))?;
+            c.validate()?;
+            c
+        }
+        None => Calibration::from_config(&cfg)?,
+    };
+    let opts = match homing {
+        Some(text) => {
+            let h: HomingOptions = serde_json::from_str(text).map_err(|e| json_err("homing", e))?;
+            h.validate()?;
+            h
+        }
+        None => HomingOptions::default(),
+    };
+    if !(dt.is_finite() && (1e-6..=1.0).contains(&dt)) {
+        return Err(SetupError::OutOfRange {
+            name: "calibration.dt",
+            value: dt,
+            min: 1e-6,
+            max: 1.0,
+        }
+        .into());
+    }
+    let parsed: Option<ScenarioSpec> = match world {
+        Some(text) => Some(serde_json::from_str(text).map_err(|e| json_err("world spec", e))?),
+        None => None,
+    };
+    let core_map = map.as_deref().map(|m| &m.0);
+    if core_map.is_some_and(|m| *m.config() != cfg) {
+        return Err(SetupError::MapConfigMismatch.into());
+    }
+    let sc = match &parsed {
+        Some(p) => Some(p.scenario(&cfg)?),
+        None => None,
+    };
+    let cutoff = parsed
+        .as_ref()
+        .and_then(|p| p.sensors)
+        .and_then(|s| s.velocity_cutoff)
+        .unwrap_or(SensorOptions::default().velocity_cutoff);
+    let udp: Option<(String, f64)> = backend.extract().ok();
+    let mut which = if let Some((address, timeout)) = udp {
+        if !(timeout.is_finite() && timeout > 0.0 && timeout <= 10.0) {
+            return Err(SetupError::OutOfRange {
+                name: "link.timeout",
+                value: timeout,
+                min: 0.0,
+                max: 10.0,
+            }
+            .into());
+        }
+        let decoder = SensorDecoder::new(&cfg, &cal, cutoff, dt)?;
+        let hw = py
+            .detach(|| {
+                UdpHardware::connect(address.as_str(), decoder, Duration::from_secs_f64(timeout))
+            })
+            .map_err(|e| Error(PyOSError::new_err(format!("{address}: {e}"))))?;
+        Which::Udp(hw)
+    } else if backend.extract::<&str>().is_ok_and(|b| b == "sim") {
+        let (Some(p), Some(sc)) = (&parsed, &sc) else {
+            return Err(Error(crate::sim::ScenarioError::new_err(
+                "calibrating the \"sim\" backend needs the world spec of the simulated actuator",
+            )));
+        };
+        if p.needs_map() && core_map.is_none() {
+            return Err(SetupError::MissingMap.into());
+        }
+        let hw = runner::simulated_backend(&cfg, core_map.map(|m| m.view()), sc)?;
+        Which::Sim(hw.with_encoder_offset(encoder_offset.unwrap_or([0; 3])))
+    } else {
+        for method in ["read", "write"] {
+            if !backend.hasattr(method).map_err(Error)? {
+                return Err(Error(PyTypeError::new_err(format!(
+                    "backend must be \"sim\" or a driver with read(counts, currents) and write(currents, enable); {} has no {method}()",
+                    backend.get_type().name().map_or_else(|_| "?".into(), |n| n.to_string())
+                ))));
+            }
+        }
+        Which::Driver(PyDriver {
+            obj: backend.clone().unbind(),
+            decoder: SensorDecoder::new(&cfg, &cal, cutoff, dt)?,
+            counts: PyArray1::<i64>::zeros(py, 3, false).unbind(),
+            currents: PyArray1::<f64>::zeros(py, 2, false).unbind(),
+            out: PyArray1::<f64>::zeros(py, 2, false).unbind(),
+            enabled: false,
+            error: None,
+        })
+    };
+    let real_time = real_time || matches!(which, Which::Udp(_));
+    let interval = Duration::from_secs_f64(interval.clamp(1e-3, 10.0));
+    let stop: Arc<AtomicBool> =
+        stop.map_or_else(|| Arc::new(AtomicBool::new(false)), |f| f.0.clone());
+    let stop = &*stop;
+    let mut pending: Option<PyErr> = None;
+    let outcome = py.detach(|| {
+        std::thread::scope(|s| {
+            let worker = std::thread::Builder::new()
+                .name("vssea-calibrate".into())
+                .spawn_scoped(s, || {
+                    calibrate(which.backend(), &cfg, &cal, &opts, dt, real_time, stop)
+                });
+            let worker = match worker {
+                Ok(w) => w,
+                Err(e) => return Err(PyOSError::new_err(e.to_string())),
+            };
+            while !worker.is_finished() {
+                if pending.is_none() {
+                    Python::attach(|py| {
+                        if let Err(e) = py.check_signals() {
+                            pending = Some(e);
+                            stop.store(true, Ordering::Relaxed);
+                        }
+                    });
+                }
+                std::thread::sleep(interval.min(Duration::from_millis(20)));
+            }
+            worker.join().map_err(|_| {
+                PyRuntimeError::new_err(
+                    "the calibration thread panicked (the backend was stopped safely)",
+                )
+            })
+        })
+    });
+    let result = outcome.map_err(Error)?;
+    let driver_error = match &mut which {
+        Which::Driver(d) => d.error.take().map(|(_, e)| e),
+        _ => None,
+    };
+    if let Some(e) = pending {
+        // Ctrl-C: the backend is stopped; the interrupt itself is raised.
+        return Err(Error(e));
+    }
+    match result {
+        Ok((c, rep)) => {
+            let text = serde_json::to_string(&c).map_err(|e| json_err("calibration", e))?;
+            Ok((text, report_dict(py, &rep, dt).map_err(Error)?))
+        }
+        Err(e) => Err(calibration_error(py, e, driver_error)),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Device configuration (`vssea_core::device::DeviceConfig`)
+
+create_exception!(
+    _core,
+    DeviceConfigError,
+    crate::ConfigError,
+    "A device configuration file or value was rejected: the message names the field with its \
+value and allowed range, or the line, column and key of a TOML error."
+);
+
+impl From<CoreDeviceConfigError> for Error {
+    fn from(e: CoreDeviceConfigError) -> Self {
+        match e {
+            CoreDeviceConfigError::Io { .. } => Error(PyOSError::new_err(e.to_string())),
+            other => Error(DeviceConfigError::new_err(other.to_string())),
+        }
+    }
+}
+
+/// `value` (plain Python data) as JSON text; errors name the section.
+fn json_text(value: &Bound<'_, PyAny>, section: &str) -> R<String> {
+    let py = value.py();
+    py.import(intern!(py, "json"))
+        .and_then(|m| m.call_method1(intern!(py, "dumps"), (value,)))
+        .and_then(|s| s.extract())
+        .map_err(|e| {
+            Error(DeviceConfigError::new_err(format!(
+                "{section}: not plain data ({e})"
+            )))
+        })
+}
+
+/// A plain Python value (dict, list, number) as a serde type, via JSON; errors name the
+/// section (`limits: unknown field `max_speed`, expected one of ...`).
+macro_rules! from_py {
+    ($value:expr, $section:expr) => {
+        json_text($value, $section).and_then(|t| {
+            serde_json::from_str(&t)
+                .map_err(|e| Error(DeviceConfigError::new_err(format!("{}: {e}", $section))))
+        })
+    };
+}
+
+/// Serialized JSON as plain Python data (dicts, lists, floats, ints, strings).
+fn to_py(py: Python<'_>, text: serde_json::Result<String>) -> R<Bound<'_, PyAny>> {
+    let text = text.map_err(|e| json_err("device configuration", e))?;
+    py.import(intern!(py, "json"))
+        .and_then(|m| m.call_method1(intern!(py, "loads"), (text,)))
+        .map_err(Error)
+}
+
+/// A bench's device configuration (`vssea_core::device::DeviceConfig`): the actuator
+/// (`actuator_file`, relative to the file's directory, or an inline `[actuator]`), `[link]`
+/// (`address`, `period_us`, `read_timeout_us`, `watchdog_timeout_us`), and optional
+/// `[calibration]`, `[limits]`, `[homing]` (absent: nominal calibration, limits from the
+/// actuator, default homing). Unknown fields are rejected; errors name the field, or the line,
+/// column and key of a TOML error. `to_toml` / `from_toml` round-trip exactly.
+#[pyclass(module = "vssea._core", name = "DeviceConfig")]
+#[derive(Clone)]
+struct PyDeviceConfig {
+    inner: CoreDeviceConfig,
+    /// The file it was read from or last written to.
+    path: Option<PathBuf>,
+    /// Where `actuator_file` is looked up (the file's directory).
+    base: PathBuf,
+}
+
+impl PyDeviceConfig {
+    fn set_checked(&mut self, next: CoreDeviceConfig) -> R<()> {
+        next.validate()?;
+        self.inner = next;
+        Ok(())
+    }
+}
+
+#[pymethods]
+impl PyDeviceConfig {
+    /// A device configuration in code. `actuator`: an `ActuatorConfig` (inline) or
+    /// `actuator_file` (a TOML path, relative to `base_dir`, default the working directory):
+    /// exactly one. The link defaults are the paper bench's 1 ms period, a 0.8 ms read timeout
+    /// and the 5 ms device watchdog. `calibration`, `limits`, `homing`: complete sections (dicts)
+    /// or None for the defaults.
+    #[new]
+    #[pyo3(signature = (address, *, actuator=None, actuator_file=None, period_us=1000, read_timeout_us=800, watchdog_timeout_us=5000, calibration=None, limits=None, homing=None, base_dir=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        address: String,
+        actuator: Option<PyRef<'_, ActuatorConfig>>,
+        actuator_file: Option<String>,
+        period_us: u64,
+        read_timeout_us: u64,
+        watchdog_timeout_us: u64,
+        calibration: Option<&Bound<'_, PyAny>>,
+        limits: Option<&Bound<'_, PyAny>>,
+        homing: Option<&Bound<'_, PyAny>>,
+        base_dir: Option<PathBuf>,
+    ) -> R<Self> {
+        let inner = CoreDeviceConfig {
+            actuator_file,
+            link: LinkConfig {
+                address,
+                period_us,
+                read_timeout_us,
+                watchdog_timeout_us,
+            },
+            actuator: actuator.map(|a| a.0),
+            calibration: calibration
+                .filter(|c| !c.is_none())
+                .map(|c| from_py!(c, "calibration"))
+                .transpose()?,
+            limits: limits
+                .filter(|c| !c.is_none())
+                .map(|c| from_py!(c, "limits"))
+                .transpose()?,
+            homing: homing
+                .filter(|c| !c.is_none())
+                .map(|c| from_py!(c, "homing"))
+                .transpose()?,
+        };
+        inner.validate()?;
+        Ok(PyDeviceConfig {
+            inner,
+            path: None,
+            base: base_dir.unwrap_or_else(|| PathBuf::from(".")),
+        })
+    }
+
+    /// Read and check a device configuration file (`actuator_file` is read by `resolve()`).
+    #[staticmethod]
+    fn from_toml(path: PathBuf) -> R<Self> {
+        let text = std::fs::read_to_string(&path).map_err(|error| CoreDeviceConfigError::Io {
+            path: path.clone(),
+            error,
+        })?;
+        let inner = CoreDeviceConfig::from_toml_str(&text)?;
+        let base = path
+            .parent()
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        Ok(PyDeviceConfig {
+            inner,
+            path: Some(path),
+            base,
+        })
+    }
+
+    /// Parse and check a TOML document; `actuator_file` is looked up under `base_dir`.
+    #[staticmethod]
+    #[pyo3(signature = (text, base_dir=None))]
+    fn from_toml_string(text: &str, base_dir: Option<PathBuf>) -> R<Self> {
+        Ok(PyDeviceConfig {
+            inner: CoreDeviceConfig::from_toml_str(text)?,
+            path: None,
+            base: base_dir.unwrap_or_else(|| PathBuf::from(".")),
+        })
+    }
+
+    /// The document as TOML (reads back equal with `from_toml_string`).
+    fn to_toml_string(&self) -> String {
+        self.inner.to_toml_string()
+    }
+
+    /// Write the document to `path` (default: the file it was read from); it becomes this
+    /// configuration's file. An `actuator_file` stays as written (relative to the new file).
+    #[pyo3(name = "to_toml", signature = (path=None))]
+    fn write_toml(&mut self, path: Option<PathBuf>) -> R<PathBuf> {
+        let Some(p) = path.or_else(|| self.path.clone()) else {
+            return Err(Error(pyo3::exceptions::PyValueError::new_err(
+                "this device configuration has no file yet: give to_toml(path)",
+            )));
+        };
+        self.inner.save(&p)?;
+        self.base = p
+            .parent()
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        self.path = Some(p.clone());
+        Ok(p)
+    }
+
+    /// The file this configuration was read from or last written to (None: in memory).
+    #[getter]
+    fn path(&self) -> Option<PathBuf> {
+        self.path.clone()
+    }
+
+    /// The directory `actuator_file` is relative to.
+    #[getter]
+    fn base_dir(&self) -> PathBuf {
+        self.base.clone()
+    }
+
+    /// `actuator_file` as written (None: the actuator is inline).
+    #[getter]
+    fn actuator_file(&self) -> Option<String> {
+        self.inner.actuator_file.clone()
+    }
+
+    /// The inline `[actuator]` (None: `actuator_file` is used).
+    #[getter]
+    fn actuator(&self) -> Option<ActuatorConfig> {
+        self.inner.actuator.map(ActuatorConfig)
+    }
+
+    /// `[link]`: `{address, period_us, read_timeout_us, watchdog_timeout_us}`.
+    #[getter]
+    fn link<'py>(&self, py: Python<'py>) -> R<Bound<'py, PyAny>> {
+        to_py(py, serde_json::to_string(&self.inner.link))
+    }
+
+    #[setter]
+    fn set_link(&mut self, value: &Bound<'_, PyAny>) -> R<()> {
+        let mut next = self.inner.clone();
+        next.link = from_py!(value, "link")?;
+        self.set_checked(next)
+    }
+
+    /// `[calibration]` (`rad_per_count`, `gear_ratio`, `zero_counts`, `current_scale`) or None
+    /// (nominal). Assign a complete dict (as `Device.calibrate()` returns) or None.
+    #[getter]
+    fn calibration<'py>(&self, py: Python<'py>) -> R<Option<Bound<'py, PyAny>>> {
+        self.inner
+            .calibration
+            .as_ref()
+            .map(|c| to_py(py, serde_json::to_string(c)))
+            .transpose()
+    }
+
+    #[setter]
+    fn set_calibration(&mut self, value: Option<&Bound<'_, PyAny>>) -> R<()> {
+        let mut next = self.inner.clone();
+        next.calibration = value
+            .filter(|v| !v.is_none())
+            .map(|v| from_py!(v, "calibration"))
+            .transpose()?;
+        self.set_checked(next)
+    }
+
+    /// `[limits]` (host safety limits, complete) or None (from the actuator).
+    #[getter]
+    fn limits<'py>(&self, py: Python<'py>) -> R<Option<Bound<'py, PyAny>>> {
+        self.inner
+            .limits
+            .as_ref()
+            .map(|c| to_py(py, serde_json::to_string(c)))
+            .transpose()
+    }
+
+    #[setter]
+    fn set_limits(&mut self, value: Option<&Bound<'_, PyAny>>) -> R<()> {
+        let mut next = self.inner.clone();
+        next.limits = value
+            .filter(|v| !v.is_none())
+            .map(|v| from_py!(v, "limits"))
+            .transpose()?;
+        self.set_checked(next)
+    }
+
+    /// `[homing]` (complete) or None (the defaults).
+    #[getter]
+    fn homing<'py>(&self, py: Python<'py>) -> R<Option<Bound<'py, PyAny>>> {
+        self.inner
+            .homing
+            .as_ref()
+            .map(|c| to_py(py, serde_json::to_string(c)))
+            .transpose()
+    }
+
+    #[setter]
+    fn set_homing(&mut self, value: Option<&Bound<'_, PyAny>>) -> R<()> {
+        let mut next = self.inner.clone();
+        next.homing = value
+            .filter(|v| !v.is_none())
+            .map(|v| from_py!(v, "homing"))
+            .transpose()?;
+        self.set_checked(next)
+    }
+
+    /// Every default filled in and checked: `{"actuator": ActuatorConfig, "calibration",
+    /// "calibrated" (whether the file has one), "limits", "homing", "link"}` (plain dicts).
+    /// Reads `actuator_file`.
+    fn resolve<'py>(&self, py: Python<'py>) -> R<Bound<'py, PyDict>> {
+        let d = self.inner.resolve(&self.base)?;
+        let out = PyDict::new(py);
+        let set = |k: &str, v: Bound<'py, PyAny>| out.set_item(k, v).map_err(Error);
+        set(
+            "actuator",
+            Bound::new(py, ActuatorConfig(d.actuator))
+                .map_err(Error)?
+                .into_any(),
+        )?;
+        set(
+            "calibration",
+            to_py(py, serde_json::to_string(&d.calibration))?,
+        )?;
+        out.set_item("calibrated", d.calibrated).map_err(Error)?;
+        set("limits", to_py(py, serde_json::to_string(&d.limits))?)?;
+        set("homing", to_py(py, serde_json::to_string(&d.homing))?)?;
+        set("link", to_py(py, serde_json::to_string(&d.link))?)?;
+        Ok(out)
+    }
+
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        other
+            .cast::<PyDeviceConfig>()
+            .is_ok_and(|o| o.borrow().inner == self.inner)
+    }
+
+    fn __repr__(&self) -> String {
+        let actuator = match &self.inner.actuator_file {
+            Some(f) => format!("actuator_file={f:?}"),
+            None => "actuator=<inline>".into(),
+        };
+        let on = |b: bool| if b { "yes" } else { "default" };
+        format!(
+            "DeviceConfig(address={:?}, {actuator}, calibration={}, limits={}, homing={}, path={:?})",
+            self.inner.link.address,
+            on(self.inner.calibration.is_some()),
+            on(self.inner.limits.is_some()),
+            on(self.inner.homing.is_some()),
+            self.path
+        )
+    }
+}
+
 /// Register the protocol and emulator bindings on the module.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -1167,5 +1756,10 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<SimulatedActuator>()?;
     m.add_function(wrap_pyfunction!(default_limits, m)?)?;
     m.add_function(wrap_pyfunction!(default_calibration, m)?)?;
+    m.add("CalibrationError", py.get_type::<CalibrationError>())?;
+    m.add_function(wrap_pyfunction!(default_homing, m)?)?;
+    m.add_function(wrap_pyfunction!(calibrate_device, m)?)?;
+    m.add("DeviceConfigError", py.get_type::<DeviceConfigError>())?;
+    m.add_class::<PyDeviceConfig>()?;
     Ok(())
 }
