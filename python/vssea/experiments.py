@@ -363,6 +363,11 @@ def run_kwargs(sim: Simulator, exp: Experiment, params: dict) -> dict:
 def simulator_for(params: dict, config: ActuatorConfig | None = None, base: Simulator | None = None) -> Simulator:
     """The simulator of a run: ``base`` (or a new one on ``config``) unless ``config.*`` keys change the configuration."""
     _, changes, _ = _split(params)
+    if changes and base is not None and hasattr(base, "backend"):
+        raise ScenarioError(
+            f"config.* changes ({', '.join(sorted(changes))}) cannot be applied on a device: its actuator is what it is; "
+            "run them on a Simulator"
+        )
     if changes:
         cfg = (base.config if base is not None else config or ActuatorConfig.paper_prototype()).replace(changes)
         return Simulator(cfg)
@@ -383,8 +388,12 @@ def run(
     """Run experiment ``name`` in ``mode`` / ``variant`` (defaults: the first of each) with the paper's
     parameters changed by ``overrides``; returns a :class:`vssea.results.Run`.
 
-    ``simulator`` reuses a simulator (and its torque map) across runs. Raises
-    :class:`~vssea.ScenarioError` for an unknown experiment, mode, variant or parameter.
+    ``simulator`` reuses a simulator (and its torque map) across runs; a
+    :class:`vssea.device.Device` runs the same experiment through the real-time runner on its
+    backend (the in-process simulation, a UDP device, a Python driver) and the :class:`Run` then
+    holds the device's run-log channels, with the timing channels (:meth:`vssea.device.DeviceResult.to_run`).
+    Raises :class:`~vssea.ScenarioError` for an unknown experiment, mode, variant or parameter
+    (and for ``config.*`` changes on a device).
     """
     from .results import Run
 

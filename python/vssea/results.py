@@ -65,7 +65,8 @@ def _plain(value, path: str):
 
 @dataclass(eq=False)
 class Run:
-    """One recorded run (simulated; the same object will hold a device run).
+    """One recorded run: simulated (:meth:`from_sim` of a :class:`~vssea.SimResult`) or on a device
+    (of a :class:`vssea.device.DeviceResult`; ``source`` ``"device:..."``).
 
     ``channels`` maps names to 1-D float64 arrays of equal length, in column order; ``units`` and
     ``descriptions`` hold every channel's unit and meaning.
@@ -104,8 +105,17 @@ class Run:
             self.created = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
     @classmethod
-    def from_sim(cls, result: SimResult, config: ActuatorConfig, *, experiment=None, mode=None, variant=None, params=None) -> Run:
-        """A run from a :class:`~vssea.SimResult` (the channels are copied)."""
+    def from_sim(cls, result, config: ActuatorConfig, *, experiment=None, mode=None, variant=None, params=None) -> Run:
+        """A run from a :class:`~vssea.SimResult` or a :class:`vssea.device.DeviceResult` (the
+        channels are copied). A device run keeps its run-log channels (:data:`vssea.device.RUN_CHANNELS`:
+        the names shared with :data:`vssea.CHANNELS` mean the same, with the same units) and adds the
+        timing channels; its summary is in ``params["device"]`` (:meth:`DeviceResult.to_run`)."""
+        if not isinstance(result, SimResult):
+            from .device import DeviceResult
+
+            if isinstance(result, DeviceResult):
+                return result.to_run(config, experiment=experiment, mode=mode, variant=variant, params=params)
+            raise TypeError(f"Run.from_sim takes a SimResult or a DeviceResult, got {type(result).__name__}")
         return cls(
             channels={name: np.array(result.channels[name]) for name, _, _ in CHANNELS},
             units=dict(_UNITS),
