@@ -172,24 +172,68 @@ impl State {
         }
     }
 
+    /// Positions and speeds as the integrator holds them (see [`Coords`]).
     #[inline(always)]
-    fn to_array(self) -> [f64; 6] {
-        [
-            self.q_m1, self.w_m1, self.q_l, self.w_l, self.q_m2, self.w_m2,
-        ]
+    fn split(self) -> (Coords, Coords) {
+        (
+            Coords {
+                ml: [self.q_m1, self.q_l],
+                m2: self.q_m2,
+            },
+            Coords {
+                ml: [self.w_m1, self.w_l],
+                m2: self.w_m2,
+            },
+        )
     }
 
     #[inline(always)]
-    fn from_array(a: [f64; 6]) -> State {
+    fn join(r: Coords, v: Coords) -> State {
         State {
-            q_m1: a[0],
-            w_m1: a[1],
-            q_l: a[2],
-            w_l: a[3],
-            q_m2: a[4],
-            w_m2: a[5],
+            q_m1: r.ml[0],
+            w_m1: v.ml[0],
+            q_l: r.ml[1],
+            w_l: v.ml[1],
+            q_m2: r.m2,
+            w_m2: v.m2,
         }
     }
+}
+
+/// One value per body as the integrator holds them: motor 1's and the link's in the two lanes
+/// of a pair (one SSE2 register: their equations run side by side), motor 2's alone. Used
+/// for positions `[q_m1, q_l], q_m2`, speeds and accelerations.
+#[derive(Clone, Copy, Debug)]
+struct Coords {
+    ml: [f64; 2],
+    m2: f64,
+}
+
+impl Coords {
+    /// `self + c b`.
+    #[inline(always)]
+    fn axpy(self, c: f64, b: Coords) -> Coords {
+        Coords {
+            ml: [self.ml[0] + c * b.ml[0], self.ml[1] + c * b.ml[1]],
+            m2: self.m2 + c * b.m2,
+        }
+    }
+
+    /// `self + b`.
+    #[inline(always)]
+    fn add(self, b: Coords) -> Coords {
+        self.axpy(1.0, b)
+    }
+}
+
+/// Per-tick constants of the right-hand side: the held motor torques and load torque divided
+/// by their inertias.
+#[derive(Clone, Copy, Debug)]
+struct Held {
+    /// `[kt1 i1 / J~_m1, -tau_l / J_l]`.
+    ml: [f64; 2],
+    /// `kt2 i2 / J_m2`.
+    m2: f64,
 }
 
 /// The spring at one point: what a recording needs (not used in the integrator's hot path).
@@ -365,21 +409,26 @@ impl SpringFn for Spring<'_> {
 struct Params {
     n: f64,
     inv_n: f64,
-    /// `J~_m1 = J_m1 + J_g / N^2` and its inverse (motor side).
+    /// `J~_m1 = J_m1 + J_g / N^2` (motor side).
     j1: f64,
-    ij1: f64,
-    b1: f64,
-    c1: f64,
     kt1: f64,
     jl: f64,
-    ijl: f64,
-    bl: f64,
-    cl: f64,
     j2: f64,
-    ij2: f64,
-    b2: f64,
-    c2: f64,
     kt2: f64,
+    /// `[1 / J~_m1, 1 / J_l]`, and `1 / J_m2`.
+    ij: [f64; 2],
+    ij2: f64,
+    /// Viscous and Coulomb coefficients over the inertias: `[b1 / J~_m1, b_l / J_l]`,
+    /// `[c1 / J~_m1, c_l / J_l]`, `b2 / J_m2`, `c2 / J_m2`.
+    bij: [f64; 2],
+    cij: [f64; 2],
+    b2ij: f64,
+    c2ij: f64,
+    /// How the coupling torque `tau_c` (spring, relative damping and friction, stop) enters
+    /// the accelerations: `[1 / (N J~_m1), -1 / J_l]`.
+    gij: [f64; 2],
+    /// `eta / J_m2`: the axial force and roller stop force into motor 2's acceleration.
+    etaij2: f64,
     b_rel: f64,
     c_rel: f64,
     q_lim: f64,
@@ -390,7 +439,7 @@ struct Params {
     /// with `c_f = 1/eff - 1` (driving) and `c_b = 1 - eff_b` (back-driven).
     c_mid: f64,
     c_half: f64,
-    /// Whether any of `c_rel`, `c1`, `cl` is nonzero (one branch in the right-hand side).
+    /// Whether any of `c_rel`, `c1`, `cl` is nonzero (selects the integration loop).
     coulomb: bool,
     x_min: f64,
     x_max: f64,
@@ -418,48 +467,62 @@ fn stop_force(pen: f64, pen_rate: f64, k: f64, d: f64) -> f64 {
 }
 
 impl Params {
-    /// The right-hand side of Eq. 1 with the spring `spring(x_r, q) -> (tau_s, F_ax, in_range)`,
-    /// the motor torques `u = [kt1 i1, kt2 i2]` (Nm) and the load torque `tau_l` (Nm) held;
-    /// also whether the spring stayed inside the map.
+    /// The accelerations of Eq. 1 at positions `r` and speeds `v` with the spring
+    /// `spring(x_r, q) -> (tau_s, F_ax, in_range)` and the held inputs `held`; also whether the
+    /// spring stayed inside the map.
+    ///
+    /// Evaluated for a short dependency chain (the RK4 stages form one chain, so its latency,
+    /// not the operation count, sets the time): everything that does not depend on the spring
+    /// is summed while the lookup runs, and `tau_s` and `F_ax` each enter through one multiply
+    /// and one add. Motor 2's regularised sign `s = w2 / sqrt(w2^2 + eps^2)` enters as
+    /// `s^2 = w2^2 / (w2^2 + eps^2)` (no square root) and `(w2 X) / sqrt(..)`, so the square
+    /// root and the division are the only operations after `w2` that are not overlapped.
+    /// `COULOMB` (any of `c_rel`, `c1`, `c_l` nonzero) and `WALL` (a wall is set) select the
+    /// terms at compile time, so the loop tests neither per stage.
     #[inline(always)]
-    fn rhs<F: SpringFn>(
+    fn accel<F: SpringFn, const COULOMB: bool, const WALL: bool>(
         &self,
         spring: &F,
-        y: &[f64; 6],
-        u: [f64; 2],
-        tau_l: f64,
-    ) -> ([f64; 6], bool) {
+        r: &Coords,
+        v: &Coords,
+        held: &Held,
+    ) -> (Coords, bool) {
         let p = self;
-        let (w1, ql, wl, q2, w2) = (y[1], y[2], y[3], y[4], y[5]);
-        let qg = y[0] * p.inv_n;
-        let wg = w1 * p.inv_n;
-        let q = ql - qg;
-        let qd = wl - wg;
-        let x = p.eta * q2;
+        let w = v.ml;
+        let q = r.ml[1] - r.ml[0] * p.inv_n;
+        let qd = w[1] - w[0] * p.inv_n;
+        let x = p.eta * r.m2;
         let (tau_s, f_ax, in_range) = spring.at(x, q);
-        let mut tau_c = tau_s + p.b_rel * qd + p.deflection_stop(q, qd);
+        // The coupling torque without the spring: relative damping, stop, relative friction.
+        let mut tau_c = p.b_rel * qd + p.deflection_stop(q, qd);
         // One flag for the three Coulomb terms (off for the prototype); a zero coefficient
         // among them gives an exact zero, the same result as skipping its term.
-        if p.coulomb {
+        if COULOMB {
             tau_c += p.c_rel * sgn(qd, p.eps2);
         }
-        let mut m1 = u[0] - p.b1 * w1 + tau_c * p.inv_n;
-        let mut link = -tau_c - p.bl * wl - tau_l + p.wall(ql, wl);
-        if p.coulomb {
-            m1 -= p.c1 * sgn(w1, p.eps2);
-            link -= p.cl * sgn(wl, p.eps2);
+        // [a_m1, a_l] = ([kt1 i1, -tau_l] - [b1, b_l] w + [+1/N, -1] tau_c + [0, wall]) / J.
+        let mut base: [f64; 2] =
+            core::array::from_fn(|l| held.ml[l] - p.bij[l] * w[l] + p.gij[l] * tau_c);
+        if WALL {
+            base[1] += p.wall(r.ml[1], w[1]) * p.ij[1];
         }
-        let load2 = p.eta * f_ax;
-        let mut m2 = u[1] - p.b2 * w2 + load2 + p.eta * p.roller_stop(x, p.eta * w2);
-        if p.c2 != 0.0 || load2 != 0.0 {
-            let s = sgn(w2, p.eps2);
-            // Screw friction: (1/eff - 1) eta F when the motor drives the rollers against the
-            // leaves (w2 < 0: toward the clamp), (1 - eff_b) eta F when the leaves back-drive
-            // it; blended smoothly by the same regularised sign.
-            let c_screw = p.c_mid + p.c_half * s;
-            m2 -= (p.c2 + load2 * c_screw) * s;
+        if COULOMB {
+            base = core::array::from_fn(|l| base[l] - p.cij[l] * sgn(w[l], p.eps2));
         }
-        ([w1, m1 * p.ij1, wl, link * p.ijl, w2, m2 * p.ij2], in_range)
+        let ml = [base[0] + p.gij[0] * tau_s, base[1] + p.gij[1] * tau_s];
+        // Motor 2: kt2 i2 - b2 w2 + eta F_ax + eta F_stop - (c2 + eta F_ax c_screw(s)) s, over
+        // J_m2, with the screw friction c_screw = c_mid + c_half s ((1/eff - 1) eta F when the
+        // motor drives the rollers against the leaves, w2 < 0; (1 - eff_b) eta F when the leaves
+        // back-drive it; blended by the same regularised sign).
+        let w2 = v.m2;
+        let w2sq = w2 * w2;
+        let d = w2sq + p.eps2;
+        let fe = f_ax * p.etaij2;
+        let rest = held.m2 - p.b2ij * w2 + p.etaij2 * p.roller_stop(x, p.eta * w2);
+        let even = rest + fe - (fe * p.c_half) * (w2sq / d);
+        let odd = w2 * (p.c2ij + fe * p.c_mid);
+        let a2 = even - odd / sqrt(d);
+        (Coords { ml, m2: a2 }, in_range)
     }
 
     /// Torque of the deflection stop (signed like `tau_s`).
@@ -595,33 +658,36 @@ impl<'a> Plant<'a> {
             },
         };
         let j1 = c.motor1.inertia + c.gear.inertia / (n * n);
+        let b1 = c.motor1.viscous + c.gear.viscous / (n * n);
+        let ij = [1.0 / j1, 1.0 / c.link.inertia];
+        let ij2 = 1.0 / c.motor2.inertia;
         let c_fwd = 1.0 / c.ball_screw.efficiency - 1.0;
         let c_back = 1.0 - c.ball_screw.backdrive_efficiency;
+        let (c_mid, c_half) = (0.5 * (c_back + c_fwd), 0.5 * (c_back - c_fwd));
         let p = Params {
             n,
             inv_n: 1.0 / n,
             j1,
-            ij1: 1.0 / j1,
-            b1: c.motor1.viscous + c.gear.viscous / (n * n),
-            c1: c.motor1.coulomb,
             kt1: c.motor1.torque_constant,
             jl: c.link.inertia,
-            ijl: 1.0 / c.link.inertia,
-            bl: c.link.viscous,
-            cl: c.link.coulomb,
             j2: c.motor2.inertia,
-            ij2: 1.0 / c.motor2.inertia,
-            b2: c.motor2.viscous,
-            c2: c.motor2.coulomb,
             kt2: c.motor2.torque_constant,
+            ij,
+            ij2,
+            bij: [b1 * ij[0], c.link.viscous * ij[1]],
+            cij: [c.motor1.coulomb * ij[0], c.link.coulomb * ij[1]],
+            b2ij: c.motor2.viscous * ij2,
+            c2ij: c.motor2.coulomb * ij2,
+            gij: [ij[0] / n, -ij[1]],
+            etaij2: c.eta() * ij2,
             b_rel: c.vsam.relative_damping,
             c_rel: c.vsam.relative_friction,
             q_lim: c.vsam.deflection_limit,
             k_stop: opts.deflection_stop_stiffness,
             d_stop: opts.deflection_stop_damping,
             eta: c.eta(),
-            c_mid: 0.5 * (c_back + c_fwd),
-            c_half: 0.5 * (c_back - c_fwd),
+            c_mid,
+            c_half,
             coulomb: c.vsam.relative_friction != 0.0
                 || c.motor1.coulomb != 0.0
                 || c.link.coulomb != 0.0,
@@ -772,12 +838,20 @@ impl<'a> Plant<'a> {
         let u = [self.p.kt1 * i[0], self.p.kt2 * i[1]];
         let tau_l = if tau_l.is_finite() { tau_l } else { 0.0 };
         let start = self.state;
-        // One integration loop per spring evaluator: the map's loop holds no other model's code.
-        let (y, in_range) = match self.spring {
-            Spring::Map(ref m) => self.integrate(start.to_array(), u, tau_l, m),
-            ref other => self.integrate(start.to_array(), u, tau_l, other),
+        let p = &self.p;
+        let held = Held {
+            ml: [u[0] * p.ij[0], -tau_l * p.ij[1]],
+            m2: u[1] * p.ij2,
         };
-        self.state = State::from_array(y);
+        let (r, v) = start.split();
+        // One integration loop per spring evaluator and set of terms: the map's loop holds no
+        // other model's code, and none tests the options per stage.
+        let flags = (p.coulomb, p.wall.is_some());
+        let (r, v, in_range) = match self.spring {
+            Spring::Map(ref m) => self.integrate_with(r, v, &held, m, flags),
+            ref other => self.integrate_with(r, v, &held, other, flags),
+        };
+        self.state = State::join(r, v);
         faults.set_if(Faults::MAP_OUT_OF_RANGE, !in_range);
         let e = &mut self.energy;
         let dq1 = self.state.q_m1 - start.q_m1;
@@ -794,35 +868,62 @@ impl<'a> Plant<'a> {
         }
     }
 
-    /// `substeps` classical RK4 steps of `h` from `y` with the held inputs; also whether the
-    /// spring stayed inside the map at every stage.
+    /// [`Plant::integrate`] with the Coulomb and wall terms `flags` fixed at compile time.
     #[inline(always)]
-    fn integrate<F: SpringFn>(
+    fn integrate_with<F: SpringFn>(
         &self,
-        mut y: [f64; 6],
-        u: [f64; 2],
-        tau_l: f64,
+        r: Coords,
+        v: Coords,
+        held: &Held,
         spring: &F,
-    ) -> ([f64; 6], bool) {
+        flags: (bool, bool),
+    ) -> (Coords, Coords, bool) {
+        match flags {
+            (false, false) => self.integrate::<F, false, false>(r, v, held, spring),
+            (false, true) => self.integrate::<F, false, true>(r, v, held, spring),
+            (true, false) => self.integrate::<F, true, false>(r, v, held, spring),
+            (true, true) => self.integrate::<F, true, true>(r, v, held, spring),
+        }
+    }
+
+    /// `substeps` classical RK4 steps of `h` from positions `r` and speeds `v` with the held
+    /// inputs; also whether the spring stayed inside the map at every stage.
+    ///
+    /// Eq. 1 is second order (`r' = v`, `v' = a(r, v)`), so classical RK4 on `(r, v)` is
+    /// written in its equivalent Nystrom form: with `hh = h / 2`, the stages are at
+    /// `(r, v)`, `(r + hh v, v + hh a1)`, `(r + hh v + hh^2 a1, v + hh a2)`,
+    /// `(r + h v + h hh a2, v + h a3)`, and the step is `r + h v + h^2/6 (a1 + a2 + a3)`,
+    /// `v + h/6 (a1 + 2 a2 + 2 a3 + a4)`: the same method (the position stages substitute
+    /// the speed stages), but each position stage is one multiply-add after the previous
+    /// acceleration instead of two, on the chain that limits the loop.
+    #[inline(always)]
+    fn integrate<F: SpringFn, const COULOMB: bool, const WALL: bool>(
+        &self,
+        mut r: Coords,
+        mut v: Coords,
+        held: &Held,
+        spring: &F,
+    ) -> (Coords, Coords, bool) {
         let p = &self.p;
         let h = self.h;
         let hh = 0.5 * h;
         let h6 = h / 6.0;
+        let (hh2, hhh, hh6) = (hh * hh, h * hh, h * h6);
         let mut in_range = true;
         for _ in 0..self.substeps {
-            let (k1, r1) = p.rhs(spring, &y, u, tau_l);
-            let y2 = core::array::from_fn(|j| y[j] + hh * k1[j]);
-            let (k2, r2) = p.rhs(spring, &y2, u, tau_l);
-            let y3 = core::array::from_fn(|j| y[j] + hh * k2[j]);
-            let (k3, r3) = p.rhs(spring, &y3, u, tau_l);
-            let y4 = core::array::from_fn(|j| y[j] + h * k3[j]);
-            let (k4, r4) = p.rhs(spring, &y4, u, tau_l);
-            for j in 0..6 {
-                y[j] += h6 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
-            }
-            in_range &= r1 & r2 & r3 & r4;
+            let (a1, r1) = p.accel::<F, COULOMB, WALL>(spring, &r, &v, held);
+            let r2 = r.axpy(hh, v);
+            let (a2, r2_in) = p.accel::<F, COULOMB, WALL>(spring, &r2, &v.axpy(hh, a1), held);
+            let (a3, r3) =
+                p.accel::<F, COULOMB, WALL>(spring, &r2.axpy(hh2, a1), &v.axpy(hh, a2), held);
+            let r4 = r.axpy(h, v);
+            let (a4, r4_in) =
+                p.accel::<F, COULOMB, WALL>(spring, &r4.axpy(hhh, a2), &v.axpy(h, a3), held);
+            r = r4.axpy(hh6, a1.add(a2).add(a3));
+            v = v.axpy(h6, a1.axpy(2.0, a2).axpy(2.0, a3).add(a4));
+            in_range &= r1 & r2_in & r3 & r4_in;
         }
-        (y, in_range)
+        (r, v, in_range)
     }
 
     /// Everything derived from the current state (spring, stops, energies, faults).

@@ -17,8 +17,8 @@ use vssea_core::sensors::SensorOptions;
 use vssea_core::sim::{run, Scenario, CHANNELS};
 use vssea_core::ActuatorConfig;
 
-const GOLDEN_LOOP: u64 = 0x4aee_749b_5d86_048d;
-const GOLDEN_WITH_MAP: u64 = 0x8b92_af9a_c6b3_ac61;
+const GOLDEN_LOOP: u64 = 0xc6d5_cbaf_f688_f2a9;
+const GOLDEN_WITH_MAP: u64 = 0x80f5_2a5d_6da5_be01;
 
 /// FNV-1a over the little-endian bytes of each value's bit pattern.
 fn fnv1a(data: &[f64]) -> u64 {
