@@ -7,7 +7,9 @@
 //! ```text
 //! cargo run --release -p vssea-core --example run_loopback -- [SECONDS] [--addr IP:PORT] [--in-process] [--watchdog-us N]
 //! ```
-//! `--watchdog-us` sets the in-thread emulator's watchdog (default 5000).
+//! `--watchdog-us` sets the in-thread emulator's watchdog (default 5000). `--tolerant` runs the
+//! whole duration on a loaded machine: no overrun fault, link loss after 50 stale readings, a
+//! 100 ms watchdog (the defaults stop safely at the first long stall, as they should).
 //! The experiment is a link-position swing (1 - cos, 0.3 rad, 0.5 Hz) at 400 Nm/rad with the
 //! small deflection spring; the runner uses the default options (overruns fault after 10 in a
 //! row, link loss after 5 stale readings). With `--addr` the device must run that scenario's
@@ -52,7 +54,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         cycles: f64::INFINITY,
     };
     sc.stiffness = Profile::Constant(400.0);
-    let opts = RunOptions::default();
+    // --tolerant: measure a whole run on a loaded machine (no overrun fault, link loss after
+    // 50 stale readings, a 100 ms device watchdog) instead of stopping safely at the first stall.
+    let tolerant = args.iter().any(|a| a == "--tolerant");
+    let mut opts = RunOptions::default();
+    if tolerant {
+        let mut limits = vssea_core::safety::SafetyLimits::from_config(&cfg, sc.dt)?;
+        limits.max_missed_reads = 50;
+        opts.limits = Some(limits);
+        opts.max_consecutive_overruns = 0;
+    }
+    let watchdog_timeout_us = if tolerant {
+        100_000
+    } else {
+        watchdog_timeout_us
+    };
     let stop = AtomicBool::new(false);
 
     let log = if in_process {

@@ -84,7 +84,9 @@ pub struct RunOptions {
     pub max_consecutive_overruns: u32,
     /// For a backend with its own clock ([`Backend::epoch`]): how long before the device's
     /// frame is due each tick starts, so the read waits for it and the command answers within
-    /// the device's command window. Default 200 µs (the window is 500 µs).
+    /// the device's command window. Default 200 µs (the window is 500 µs; the UDP read polls
+    /// in 20 µs sleeps, which overshoot on a loaded machine; spinning instead starves an
+    /// emulator on the same cores).
     pub lead: Duration,
 }
 

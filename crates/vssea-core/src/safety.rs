@@ -395,7 +395,7 @@ impl fmt::Display for SafetyFault {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SafetyMonitor {
     limits: SafetyLimits,
-    last: Option<(u64, [i64; 3])>,
+    last: Option<(u64, u64, [i64; 3])>,
     stale: u32,
     expect_enabled: bool,
     confirmed: bool,
@@ -461,7 +461,9 @@ impl SafetyMonitor {
         Err(f)
     }
 
-    /// Check the reading of control tick `tick` (ticks increase; gaps are skipped ticks).
+    /// Check the reading of control tick `tick` (ticks increase; gaps are skipped ticks). An
+    /// encoder jump is judged against the periods since the last fresh reading: the larger of
+    /// the control ticks and the sample ticks (`sensors.tick`) between them.
     pub fn check_reading(&mut self, tick: u64, r: &Reading) -> Result<(), SafetyFault> {
         if let Some(f) = self.latched {
             return Err(f);
@@ -524,8 +526,13 @@ impl SafetyMonitor {
                 return Err(SafetyFault::NotFinite { signal, value });
             }
         }
-        if let Some((t0, c0)) = self.last {
-            let ticks = tick.saturating_sub(t0).max(1) as i64;
+        if let Some((t0, s0, c0)) = self.last {
+            // Periods between the readings: the larger of the control ticks and the samples'
+            // own ticks (a device may have advanced more than the host's ticks show).
+            let ticks = tick
+                .saturating_sub(t0)
+                .max(s.tick.saturating_sub(s0))
+                .max(1) as i64;
             for (i, encoder) in ["motor1", "link", "motor2"].into_iter().enumerate() {
                 let counts = s.counts[i].wrapping_sub(c0[i]);
                 let limit = lim.max_encoder_jump[i].saturating_mul(ticks);
@@ -538,7 +545,7 @@ impl SafetyMonitor {
                 }
             }
         }
-        self.last = Some((tick, s.counts));
+        self.last = Some((tick, s.tick, s.counts));
         if !(s.deflection.abs() <= lim.max_deflection) {
             return Err(SafetyFault::Deflection {
                 value: s.deflection,

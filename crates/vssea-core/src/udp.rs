@@ -621,8 +621,10 @@ impl<H: Hardware> Emulator<H> {
 
 /// The host's [`Hardware`] (and [`Backend`]) over UDP. `read()` waits up to `timeout` for a
 /// sensor frame newer than the last one, takes the newest waiting (older ones are counted as
-/// superseded) and decodes it with the [`SensorDecoder`]; on a timeout it repeats the last
-/// sample (with this tick's number), counts a miss in [`UdpHardware::stats`] and marks the
+/// superseded) and decodes it with the [`SensorDecoder`]. The reading's `tick` is the
+/// device's sample index (its sequence numbers since the first frame taken), so the gap
+/// between two readings is the device periods between them. On a timeout it repeats the last
+/// sample (tick included), counts a miss in [`UdpHardware::stats`] and marks the
 /// reading stale ([`UdpHardware::fresh`]), so a supervisor can act on it. `write()` sends the
 /// set-points with the enable flag.
 pub struct UdpHardware {
@@ -637,9 +639,13 @@ pub struct UdpHardware {
     tick: u64,
     fresh: bool,
     epoch: Option<Instant>,
+    period: Duration,
     stats: LinkStats,
     t0: Instant,
 }
+
+/// Sensor frames [`Backend::prepare`] watches to find the device's phase.
+pub const PHASE_FRAMES: usize = 50;
 
 /// How long [`Backend::prepare`] waits for the device's first frame.
 pub const PREPARE_TIMEOUT: Duration = Duration::from_secs(2);
@@ -676,6 +682,7 @@ impl UdpHardware {
             tick: 0,
             fresh: false,
             epoch: None,
+            period: Duration::from_millis(1),
             stats: LinkStats::default(),
             t0: Instant::now(),
         };
@@ -741,6 +748,16 @@ impl UdpHardware {
         }
     }
 
+    /// The sequence number of `bytes` if it is a sensor frame newer than the last (taken).
+    fn last_device_seq_after(&mut self, bytes: &[u8]) -> Option<u32> {
+        self.take(bytes).map(|_| self.last_device_seq.unwrap_or(0))
+    }
+
+    /// The device's period, which [`Backend::prepare`] assumes (default 1 ms).
+    pub fn set_period(&mut self, period: Duration) {
+        self.period = period;
+    }
+
     /// Take one datagram as a sensor frame if it is newer than the last; returns whether it was.
     fn take(&mut self, bytes: &[u8]) -> Option<SensorFrame> {
         match decode(bytes) {
@@ -781,9 +798,9 @@ impl UdpHardware {
 
 impl Hardware for UdpHardware {
     fn read(&mut self) -> Sensors {
-        let tick = self.tick;
         self.tick += 1;
         let deadline = Instant::now() + self.timeout;
+        let before = self.last_device_seq;
         let mut buf = [0u8; 2048];
         let mut newest = None;
         while let Ok(Some((n, _))) = recv_until(&self.socket, &mut buf, deadline) {
@@ -806,13 +823,19 @@ impl Hardware for UdpHardware {
             Some(f) => {
                 self.fresh = true;
                 self.status = f.status;
+                // The sample's tick is the device's: periods since its first frame we took.
+                let step = match (before, self.last_device_seq) {
+                    (Some(b), Some(n)) => u64::from(n.wrapping_sub(b)),
+                    _ => 0,
+                };
+                let tick = self.last.tick + step;
                 self.last = self.decoder.sample(tick, &f);
                 self.last
             }
             None => {
                 self.fresh = false;
                 self.stats.missed += 1;
-                Sensors { tick, ..self.last }
+                self.last
             }
         }
     }
@@ -835,10 +858,11 @@ impl Hardware for UdpHardware {
 }
 
 impl Backend for UdpHardware {
-    /// Waits up to [`PREPARE_TIMEOUT`] for the device's first frame, discards the frames
-    /// already waiting (counted as superseded), then spins until the next one arrives and
-    /// takes that instant as the [`epoch`](Backend::epoch): the phase of the device's clock.
-    /// That frame stays queued for the first tick.
+    /// Waits up to [`PREPARE_TIMEOUT`] for the device's first frame, then watches
+    /// [`PHASE_FRAMES`] frames arrive (spinning, consuming them: counted as superseded) and
+    /// takes the device's send schedule as the earliest `arrival - (seq - seq0) * period` (a
+    /// frame can arrive late, never early, so the minimum is the least disturbed). The
+    /// [`epoch`](Backend::epoch) is when the next frame is due.
     fn prepare(&mut self) -> Result<(), BackendError> {
         let link = |e: io::Error| BackendError::Link {
             os_error: e.raw_os_error().unwrap_or(-1),
@@ -850,18 +874,31 @@ impl Backend for UdpHardware {
         }
         let mut buf = [0u8; 2048];
         let now = Instant::now();
+        // Frames already waiting say nothing about the phase.
         while let Some((n, _)) = recv_until(&self.socket, &mut buf, now).map_err(link)? {
             if self.take(&buf[..n]).is_some() {
                 self.stats.superseded += 1;
             }
         }
-        // Spin (no sleep: a sleep would blur the phase) for the next frame, up to 2 s.
+        let period_ns = self.period.as_nanos() as u64;
         let deadline = Instant::now() + PREPARE_TIMEOUT;
-        loop {
-            match self.socket.peek(&mut buf) {
-                Ok(_) => {
-                    self.epoch = Some(Instant::now());
-                    return Ok(());
+        let mut first: Option<u32> = None;
+        let mut base: Option<Instant> = None;
+        let mut last_seq = 0u32;
+        let mut seen = 0;
+        while seen < PHASE_FRAMES {
+            match self.socket.recv(&mut buf) {
+                Ok(n) => {
+                    let at = Instant::now();
+                    if let Some(seq) = self.last_device_seq_after(&buf[..n]) {
+                        self.stats.superseded += 1;
+                        let s0 = *first.get_or_insert(seq);
+                        let i = u64::from(seq.wrapping_sub(s0));
+                        let b = at - Duration::from_nanos(period_ns.saturating_mul(i));
+                        base = Some(base.map_or(b, |x| x.min(b)));
+                        last_seq = seq;
+                        seen += 1;
+                    }
                 }
                 Err(e)
                     if matches!(
@@ -877,6 +914,14 @@ impl Backend for UdpHardware {
             }
             std::hint::spin_loop();
         }
+        let (Some(s0), Some(b)) = (first, base) else {
+            return Err(BackendError::NotReady {
+                what: "no sensor frame from the device",
+            });
+        };
+        let next = u64::from(last_seq.wrapping_sub(s0)) + 1;
+        self.epoch = Some(b + Duration::from_nanos(period_ns.saturating_mul(next)));
+        Ok(())
     }
 
     fn epoch(&self) -> Option<Instant> {

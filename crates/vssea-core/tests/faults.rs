@@ -19,7 +19,8 @@
 //! |                            | dropped as older than the one read                             |
 //! | 10 % duplicates each way   | completes; every duplicate dropped, exactly as many as sent    |
 //! | 10 % corrupted CRC         | completes; every corrupted frame rejected as a bad CRC         |
-//! | emulator gone mid-run      | `link_lost` fault after `max_missed_reads` stale readings,     |
+//! | emulator gone mid-run      | `link_lost` fault after `max_missed_reads` (50 here) stale     |
+//! |                            | readings,                                                      |
 //! |                            | safe stop, log kept up to the fault                            |
 //! | host gone mid-run          | device watchdog trips within its timeout (+ 1 period),         |
 //! |                            | currents zero, latched against new commands until a reset      |
@@ -191,11 +192,9 @@ fn emulator_gone_mid_run_is_link_loss_and_a_safe_stop() {
     let _serial = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let cfg = ActuatorConfig::paper_prototype();
     let sc = experiment(&cfg, 2.0);
-    // Default limits: link lost after 5 stale readings.
-    let opts = vssea_core::runner::RunOptions {
-        max_consecutive_overruns: 0,
-        ..Default::default()
-    };
+    // Link lost after 50 stale readings: the default 5 is a 5 ms device stall, which a
+    // loaded machine produces by itself while the emulator is alive.
+    let opts = tolerant(&cfg, &sc, 50);
     let o = run_loopback(
         &cfg,
         &sc,
@@ -206,10 +205,15 @@ fn emulator_gone_mid_run_is_link_loss_and_a_safe_stop() {
         |h| h,
     );
     let s = o.log.summary;
-    assert_eq!(s.fault, Some(SafetyFault::LinkLost { missed: 5 }), "{s:?}");
+    assert_eq!(s.fault, Some(SafetyFault::LinkLost { missed: 50 }), "{s:?}");
     assert!(matches!(s.stop, StopReason::Fault(_)));
     let k = s.stop_tick.unwrap() as usize;
-    assert!((400..2000).contains(&k), "{k}");
+    assert_eq!(o.emulator.periods(), 500);
+    assert!(k < 2000, "{k}");
+    // The last 50 readings were stale: the device had stopped sending.
+    let fresh = o.log.channel("fresh").unwrap();
+    let missed = o.log.channel("missed").unwrap();
+    assert!((k - 49..=k).all(|j| fresh[j] == 0.0 || missed[j] == 1.0));
     assert_eq!(s.rows, k + 1);
     assert_accounting(&o);
     let last = o.log.row(k).unwrap();
@@ -218,7 +222,7 @@ fn emulator_gone_mid_run_is_link_loss_and_a_safe_stop() {
         (last.i_m1_cmd, last.i_m2_cmd, last.enabled),
         (0.0, 0.0, 0.0)
     );
-    assert_eq!(last.stale_in_row, 5.0);
+    assert_eq!(last.stale_in_row, 50.0);
     // The safe stop went on the wire after the last command (at the fault, and again by the
     // runner's exit guard): sent = announcement + commands + 2 stops.
     let commands = o
