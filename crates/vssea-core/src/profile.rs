@@ -7,7 +7,7 @@
 
 use crate::fault::{check, SetupError};
 use core::f64::consts::TAU;
-use libm::{cos, sin};
+use libm::sincos;
 
 /// A scalar function of time. Units are those of the quantity it drives (rad, Nm, Nm/rad, m).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -154,14 +154,15 @@ impl<'a> Profile<'a> {
                     }
                 } else {
                     let (a, hold) = phase_of(t - start, frequency, cycles);
-                    let a = a + phase;
+                    // One argument reduction for both (the same bits as `sin` and `cos`).
+                    let (sin_a, cos_a) = sincos(a + phase);
                     let rate = if hold {
                         0.0
                     } else {
-                        amplitude * TAU * frequency * cos(a)
+                        amplitude * TAU * frequency * cos_a
                     };
                     Sample {
-                        value: offset + amplitude * sin(a),
+                        value: offset + amplitude * sin_a,
                         rate,
                     }
                 }
@@ -180,13 +181,14 @@ impl<'a> Profile<'a> {
                     }
                 } else {
                     let (a, hold) = phase_of(t - start, frequency, cycles);
+                    let (sin_a, cos_a) = sincos(a);
                     let rate = if hold {
                         0.0
                     } else {
-                        amplitude * TAU * frequency * sin(a)
+                        amplitude * TAU * frequency * sin_a
                     };
                     Sample {
-                        value: offset + amplitude * (1.0 - cos(a)),
+                        value: offset + amplitude * (1.0 - cos_a),
                         rate,
                     }
                 }
