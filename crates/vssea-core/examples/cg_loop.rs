@@ -25,6 +25,10 @@ fn main() {
     let sim = mode == "sim";
     let cfg = ActuatorConfig::paper_prototype();
     let map = TorqueMap::build(&cfg, BuildOptions::default()).unwrap();
+    if mode == "batch" {
+        batch(&map);
+        return;
+    }
     if mode == "lookups" {
         lookups(&map);
         return;
@@ -134,4 +138,31 @@ fn lookups(map: &TorqueMap) {
     let b = time(&|x, q| view.torque_stiffness(x, q).1);
     let c = time(&|x, q| view.torque_axial(x, q).1);
     println!("trajectory lookups, fastest chunk: lookup {a:.1} ns, torque_stiffness {b:.1} ns, torque_axial {c:.1} ns");
+}
+
+/// `lookup_into` over 10^6 scattered points (one thread; fastest of 7 passes).
+fn batch(map: &TorqueMap) {
+    let view = map.view();
+    let (lo, hi) = (map.grid().x_min, map.grid().x_max);
+    let n = 1_000_000usize;
+    let mut s = 1u64;
+    let mut next = || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let x: Vec<f64> = (0..n).map(|_| lo + (hi - lo) * next()).collect();
+    let q: Vec<f64> = (0..n).map(|_| 0.9 * next() - 0.45).collect();
+    let (mut t, mut k, mut m) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut best = f64::INFINITY;
+    for _ in 0..7 {
+        let t0 = std::time::Instant::now();
+        view.lookup_into(&x, &q, &mut t, &mut k, &mut m);
+        best = best.min(t0.elapsed().as_nanos() as f64 / n as f64);
+    }
+    println!(
+        "lookup_into, 10^6 scattered points, one thread: {best:.1} ns per point ({:.1} M/s)",
+        1e3 / best
+    );
 }
