@@ -914,14 +914,17 @@ impl<'a> Plant<'a> {
             let (a1, r1) = p.accel::<F, COULOMB, WALL>(spring, &r, &v, held);
             let r2 = r.axpy(hh, v);
             let (a2, r2_in) = p.accel::<F, COULOMB, WALL>(spring, &r2, &v.axpy(hh, a1), held);
-            let (a3, r3) =
-                p.accel::<F, COULOMB, WALL>(spring, &r2.axpy(hh2, a1), &v.axpy(hh, a2), held);
+            let r3 = r2.axpy(hh2, a1);
+            // The weighted sums as the stages come (the same additions in the same order).
+            let (sum_r, sum_v) = (a1.add(a2), a1.axpy(2.0, a2));
+            let (a3, r3_in) = p.accel::<F, COULOMB, WALL>(spring, &r3, &v.axpy(hh, a2), held);
             let r4 = r.axpy(h, v);
-            let (a4, r4_in) =
-                p.accel::<F, COULOMB, WALL>(spring, &r4.axpy(hhh, a2), &v.axpy(h, a3), held);
-            r = r4.axpy(hh6, a1.add(a2).add(a3));
-            v = v.axpy(h6, a1.axpy(2.0, a2).axpy(2.0, a3).add(a4));
-            in_range &= r1 & r2_in & r3 & r4_in;
+            let r4s = r4.axpy(hhh, a2);
+            let (sum_r, sum_v) = (sum_r.add(a3), sum_v.axpy(2.0, a3));
+            let (a4, r4_in) = p.accel::<F, COULOMB, WALL>(spring, &r4s, &v.axpy(h, a3), held);
+            r = r4.axpy(hh6, sum_r);
+            v = v.axpy(h6, sum_v.add(a4));
+            in_range &= r1 & r2_in & r3_in & r4_in;
         }
         (r, v, in_range)
     }
