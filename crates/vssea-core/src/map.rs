@@ -300,8 +300,27 @@ struct Cell {
     tq: f64,
     /// `|q| - q_max` when beyond the table (linear extension), else 0.
     beyond: f64,
-    sign: f64,
+    /// The sign bit of `q` (the torque is odd: its sign is `q`'s).
+    sign: u64,
     in_range: bool,
+}
+
+/// `v` with the sign bit `sign` applied: `-v` when `q < 0`, a one-cycle XOR where a multiply
+/// by `-1` would be four on the loop's dependency chain (same value; `q = -0` gives `-0`).
+#[inline(always)]
+fn odd(sign: u64, v: f64) -> f64 {
+    f64::from_bits(v.to_bits() ^ sign)
+}
+
+/// The linear extension beyond `q_max`: `v + slope * beyond`, or `v` itself inside the table
+/// (no add on the chain; the two differ only for `v = -0`).
+#[inline(always)]
+fn extend(v: f64, slope: f64, beyond: f64) -> f64 {
+    if beyond != 0.0 {
+        v + slope * beyond
+    } else {
+        v
+    }
 }
 
 impl<'a> MapView<'a> {
@@ -369,7 +388,7 @@ impl<'a> MapView<'a> {
         } else {
             fx
         };
-        let sign = if q < 0.0 { -1.0 } else { 1.0 };
+        let sign = q.to_bits() & (1 << 63);
         let aq = q.abs();
         let q_in = aq <= g.q_max;
         // NaN and infinite deflections propagate into the result (no silent finite value).
@@ -469,7 +488,7 @@ impl<'a> MapView<'a> {
     pub fn torque_stiffness(&self, x_r: f64, q: f64) -> (f64, f64) {
         let c = self.cell(x_r, q);
         let (t, k) = self.torque_at(&c);
-        (c.sign * (t + k * c.beyond), k)
+        (odd(c.sign, extend(t, k, c.beyond)), k)
     }
 
     /// Spring torque, axial force and `in_range` at `(x_r, q)`: [`lookup`](Self::lookup)'s
@@ -495,16 +514,19 @@ impl<'a> MapView<'a> {
                 if c.beyond != 0.0 {
                     let (_, k) = torque_q(&pt, tq, tq2);
                     let ad = axial_dq(&pa, tq, tq2, first) * self.inv_hq;
-                    (c.sign * (t + k * self.inv_hq * c.beyond), a + ad * c.beyond)
+                    (
+                        odd(c.sign, extend(t, k * self.inv_hq, c.beyond)),
+                        extend(a, ad, c.beyond),
+                    )
                 } else {
-                    // `t + k * 0` and `a + 0 * 0` of the general formula: exact.
-                    (c.sign * (t + 0.0), a + 0.0)
+                    // What `extend` gives inside the table, without its slopes.
+                    (odd(c.sign, t), a)
                 }
             }
             None => {
                 let (t, k) = self.torque_at(&c);
                 let (a, ad) = self.axial_nodes(&c);
-                (c.sign * (t + k * c.beyond), a + ad * c.beyond)
+                (odd(c.sign, extend(t, k, c.beyond)), extend(a, ad, c.beyond))
             }
         };
         (torque, axial, c.in_range)
@@ -536,8 +558,8 @@ impl<'a> MapView<'a> {
                 (t, k, a, ad)
             }
         };
-        let torque = c.sign * (t + k * c.beyond);
-        let axial_force = a + ad * c.beyond;
+        let torque = odd(c.sign, extend(t, k, c.beyond));
+        let axial_force = extend(a, ad, c.beyond);
         Lookup {
             torque,
             stiffness: k,
