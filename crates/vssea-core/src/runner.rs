@@ -45,13 +45,11 @@
 //! == executed + missed`, and nothing is dropped silently.
 
 use crate::config::ActuatorConfig;
-use crate::control::{ActuatorController, Commands, ControlReport, Motor2Mode, References};
-use crate::dynamics::{Plant, State};
+use crate::control::{ActuatorController, Commands, ControlReport, References};
 use crate::fault::{check, SetupError};
 use crate::hardware::{Backend, BackendError, Reading, SimulatedHardware};
 use crate::map::MapView;
 use crate::safety::{SafetyFault, SafetyLimits, SafetyMonitor};
-use crate::sensors::SensorModel;
 use crate::sim::Scenario;
 use core::fmt;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -241,41 +239,14 @@ pub fn channel_index(name: &str) -> Option<usize> {
 }
 
 /// The simulated actuator of `sc` exactly as [`sim::run_into`](crate::sim::run_into) sets it up
-/// (plant options, wall, sensors, load, initial state; the same validation), so the runner
-/// against it reproduces the simulation.
+/// (plant options, wall, sensors, load, initial state; the same validation: the same function),
+/// so the runner against it reproduces the simulation.
 pub fn simulated_backend<'a>(
     config: &ActuatorConfig,
     map: Option<MapView<'a>>,
     sc: &Scenario<'a>,
 ) -> Result<SimulatedHardware<'a>, SetupError> {
-    check("scenario.duration", sc.duration, 0.0, 1e7)?;
-    check("scenario.dt", sc.dt, 1e-6, 1.0)?;
-    sc.reference.validate("scenario.reference")?;
-    sc.stiffness.validate("scenario.stiffness")?;
-    sc.load.validate("scenario.load")?;
-    check("scenario.initial.gear", sc.initial.gear, -1e9, 1e9)?;
-    check("scenario.initial.link", sc.initial.link, -1e9, 1e9)?;
-    let mut plant = Plant::new(config, map, &sc.plant, sc.wall, sc.dt, sc.substeps)?;
-    let sensors = SensorModel::new(config, &sc.sensors, sc.dt)?;
-    let ctl = ActuatorController::new(config, &sc.controller, sc.dt)?;
-    let x0 = match sc.initial.roller {
-        Some(x) => check(
-            "scenario.initial.roller",
-            x,
-            config.rollers.min,
-            config.rollers.max,
-        )?,
-        None => match sc.controller.motor2_mode {
-            Motor2Mode::Off => config.rollers.max,
-            Motor2Mode::Stiffness => ctl.roller_for_stiffness(sc.stiffness.at(0, sc.dt)).value,
-            Motor2Mode::Roller => sc.stiffness.at(0, sc.dt).value.clamp(
-                config.rollers.min + crate::control::ROLLER_MARGIN,
-                config.rollers.max - crate::control::ROLLER_MARGIN,
-            ),
-        },
-    };
-    plant.set_state(State::at_rest(config, sc.initial.gear, sc.initial.link, x0));
-    Ok(SimulatedHardware::new(plant, sensors, sc.load))
+    crate::sim::setup(config, map, sc).map(|(hw, _)| hw)
 }
 
 /// Calls [`Backend::safe_stop`] when dropped, also while unwinding from a panic.

@@ -181,8 +181,10 @@ pub struct Summary {
     pub final_state: State,
 }
 
-/// Validate a scenario against `config` and set up the loop parts.
-fn setup<'a>(
+/// Validate a scenario against `config` and set up the loop parts: the simulated actuator
+/// (plant options, wall, sensors, load, initial state) and the controller. The one set-up of
+/// [`run_into`] and [`runner::simulated_backend`](crate::runner::simulated_backend).
+pub(crate) fn setup<'a>(
     config: &ActuatorConfig,
     map: Option<MapView<'a>>,
     sc: &Scenario<'a>,
