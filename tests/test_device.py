@@ -39,6 +39,21 @@ def test_sim_backend_free_run_is_the_simulation(sim, name):
     assert r.faults == tuple(f for f in r.faults if f.kind == "control")
 
 
+@pytest.mark.parametrize("spring", ["sdm", "map"])
+def test_every_paper_experiment_runs_on_the_sim_backend_with_the_default_limits(spring):
+    """The runner's default safety limits (``vssea_core::safety::SafetyLimits::from_config``) must
+    not stop the paper's own experiments where the simulation runs them: the simulated motor 1
+    reaches 10.3x its nominal speed and the link 18 rad/s in fig11_*_fast (the plant model has no
+    voltage limit), which the defaults cover (16x nominal)."""
+    sim = vssea.Simulator(spring=spring)
+    dev = D.Device("sim", sim.config, sim.map if spring == "map" else None, spring, real_time=False)
+    for name in vssea.EXPERIMENTS:
+        r = dev.experiment(name)
+        assert r.completed, (name, r.summary["stop_reason"])
+        assert r.rows == sim.experiment(name).ticks, name
+        assert [f for f in r.faults if f.kind == "safety"] == [], name
+
+
 def test_python_driver_free_run_is_the_simulation(sim):
     drv = D.simulated_driver(sim, experiment="fig12_soft_tracking")
     assert isinstance(drv, D.Driver)

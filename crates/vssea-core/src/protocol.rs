@@ -784,12 +784,25 @@ impl Watchdog {
 /// over the nominal period `dt`, first-order low-pass at `velocity_cutoff` Hz; the first
 /// sample reads speed 0). Fed the counts the simulation's sensors produce, it returns their
 /// `Sensors` bit for bit, except the currents, which crossed the wire as f32.
+///
+/// A gap of `n > 1` ticks between two samples (skipped deadlines, stale or superseded
+/// readings) is `n` periods of motion: the estimator is fed the `n` per-period steps of a
+/// constant speed over the gap (a gap longer than [`MAX_GAP_STEPS`] restarts the estimator
+/// and feeds that many; the last step ends exactly at the new angle), so the speed reads the counts' change over `n dt`, not over one `dt`, and the
+/// low-pass advances `n` periods. One tick apart, the bits are the same as without gaps.
 #[derive(Clone, Copy, Debug)]
 pub struct SensorDecoder {
     cal: Calibration,
     eta: f64,
     velocity: crate::sensors::VelocityEstimator,
+    /// Tick and shaft angles of the last sample.
+    last: Option<(u64, [f64; 3])>,
 }
+
+/// The most per-period steps [`SensorDecoder::sample`] feeds its estimator over a gap; after a
+/// longer gap the estimator restarts and gets this many steps of the gap's mean speed (its
+/// low-pass, gain 0.27 per step at 50 Hz and 1 kHz, settles to 1e-8 in them).
+pub const MAX_GAP_STEPS: u64 = 64;
 
 impl SensorDecoder {
     /// Set up for `config` (roller lead `eta`), a checked calibration, the velocity low-pass
@@ -806,6 +819,7 @@ impl SensorDecoder {
             cal: *cal,
             eta: config.eta(),
             velocity: crate::sensors::VelocityEstimator::new(velocity_cutoff, dt)?,
+            last: None,
         })
     }
 
@@ -817,6 +831,7 @@ impl SensorDecoder {
     /// Forget the velocity history (the next sample reads speed 0).
     pub fn reset(&mut self) {
         self.velocity.reset();
+        self.last = None;
     }
 
     /// Decode one frame as the sample of control tick `tick`.
@@ -830,7 +845,36 @@ impl SensorDecoder {
             frame.counts[2].wrapping_sub(self.cal.zero_counts[2]) as f64
                 * self.cal.rad_per_count[2],
         ];
-        let vel = self.velocity.update(shaft);
+        let gap = self.last.map_or(1, |(t, _)| tick.saturating_sub(t).max(1));
+        let vel = match self.last {
+            Some((_, prev)) if gap > 1 => {
+                // `gap` periods at the constant speed that covers the change: the estimator
+                // sees the per-period steps (a longer gap: restarted, then MAX_GAP_STEPS of
+                // them), the last one ending exactly at the new angle.
+                let d = [shaft[0] - prev[0], shaft[1] - prev[1], shaft[2] - prev[2]];
+                let at = |back: u64| {
+                    let f = back as f64 / gap as f64;
+                    [
+                        shaft[0] - d[0] * f,
+                        shaft[1] - d[1] * f,
+                        shaft[2] - d[2] * f,
+                    ]
+                };
+                let steps = if gap > MAX_GAP_STEPS {
+                    self.velocity.reset();
+                    self.velocity.update(at(MAX_GAP_STEPS));
+                    MAX_GAP_STEPS
+                } else {
+                    gap
+                };
+                for back in (1..steps).rev() {
+                    self.velocity.update(at(back));
+                }
+                self.velocity.update(shaft)
+            }
+            _ => self.velocity.update(shaft),
+        };
+        self.last = Some((tick, shaft));
         let i = self.cal.currents_from_wire(frame.currents);
         crate::sensors::Sensors::from_shafts(
             tick,

@@ -31,10 +31,13 @@ pub struct SafetyLimits {
     /// Largest measured `|q_l - q_g|`, rad. Default `config.vsam.deflection_limit`, the
     /// hard stop (±25°, paper Table I): beyond it the link is pressing the stop.
     pub max_deflection: f64,
-    /// Largest estimated `|w_l|`, rad/s. Default four times motor 1's nominal output speed
-    /// (`config.max_output_speed()`, 1.72 rad/s for the EC 90 flat at 1640 rpm through 1:100):
-    /// the spring lets the link outrun the gear (Fig. 11 reaches ~4 rad/s), a runaway does not
-    /// stay below it.
+    /// Largest estimated `|w_l|`, rad/s. Default [`SPEED_MARGIN`] (16) times motor 1's
+    /// nominal output speed (`config.max_output_speed()`, 1.72 rad/s for the EC 90 flat at
+    /// 1640 rpm through 1:100), 27.5 rad/s: the plant model has no voltage limit
+    /// (`PlantOptions::speed_limit` is off), and in the paper's experiments the simulated link
+    /// reaches 17.97 rad/s (fig11_soft_fast; 11.1 in fig10_soft, 10.4 in fig9_soft), so the
+    /// default must not stop the paper's own experiments. On a bench whose task is slower, set
+    /// it to what the task allows: it is the runaway check.
     pub max_link_speed: f64,
     /// Largest `|current|` per motor `[motor 1, motor 2]`, A, commanded or measured (a value
     /// more than 1 ppm above it trips, so a set-point saturated at the limit and rounded to
@@ -54,17 +57,33 @@ pub struct SafetyLimits {
     pub roller_max: f64,
     /// Largest change of the raw counts between two fresh readings one tick apart
     /// `[motor 1 shaft, link, motor 2 shaft]`, counts per tick (scaled by the ticks between
-    /// the readings). Default: four times the nominal speed over one period, rounded up
-    /// (`config.motorX.max_speed` for the motors, `max_link_speed` for the link), at
-    /// `ppr * quadrature` counts per turn. The simulated plant peaks near twice motor 1's
-    /// nominal speed in a full-torque deflection step (`tests/runner.rs`), so only a lost or
-    /// corrupted encoder signal goes past four.
+    /// the readings). Default: [`SPEED_MARGIN`] (16) times the nominal speed over one period,
+    /// rounded up (`config.motorX.max_speed` for the motors, `max_link_speed`'s nominal output
+    /// speed for the link), at `ppr * quadrature` counts per turn: [1750, 175, 3712] at 1 ms
+    /// for the paper prototype.
+    ///
+    /// Why 16: no bound from the configuration covers every motion the plant model can
+    /// produce, because the model has no supply-voltage limit (`PlantOptions::speed_limit` is
+    /// off: the driver holds its current at any speed; in torque mode with no load the link
+    /// accelerates without bound). The default instead covers the paper's 16 experiments in
+    /// the model with margin: their peak speeds are motor 1 1776 rad/s = 10.3x its nominal
+    /// 171.7 rad/s (fig11_soft_fast; 1084 rad/s = 6.3x in fig10_soft), the link 17.97 rad/s
+    /// = 10.5x the nominal output speed, motor 2 321 rad/s = 0.88x its nominal 364 rad/s
+    /// (fig13_fast); `tests/test_device.py` runs them all on the runner's simulated
+    /// backend with the defaults. A lost or
+    /// corrupted encoder signal (a counter reset, a wrong offset, a dropped bit) jumps by
+    /// thousands to millions of counts and is still caught.
     pub max_encoder_jump: [i64; 3],
     /// Consecutive stale readings (no new sample) before the link counts as lost. Default 5:
     /// the device watchdog's 5 ms ([`DEFAULT_WATCHDOG_US`](crate::protocol::DEFAULT_WATCHDOG_US))
     /// at 1 kHz.
     pub max_missed_reads: u32,
 }
+
+/// The factor over the nominal speeds in the default speed and encoder-jump limits (see
+/// [`SafetyLimits::max_encoder_jump`] for why 16: the paper's experiments reach 10.5x in the
+/// plant model, which has no voltage limit).
+pub const SPEED_MARGIN: f64 = 16.0;
 
 impl SafetyLimits {
     /// The defaults documented on each field, for `config` at the control period `dt` (s).
@@ -73,10 +92,10 @@ impl SafetyLimits {
         check("limits.dt", dt, 1e-6, 1.0)?;
         let e = &config.encoders;
         let per_tick = |speed: f64, ppr: u32| -> i64 {
-            let counts = 4.0 * speed * dt * (ppr as f64 * e.quadrature as f64) / TAU;
+            let counts = SPEED_MARGIN * speed * dt * (ppr as f64 * e.quadrature as f64) / TAU;
             libm::ceil(counts) as i64
         };
-        let max_link_speed = 4.0 * config.max_output_speed();
+        let max_link_speed = SPEED_MARGIN * config.max_output_speed();
         let margin = 5e-4;
         let limits = SafetyLimits {
             max_deflection: config.vsam.deflection_limit,
@@ -87,7 +106,7 @@ impl SafetyLimits {
             roller_max: config.rollers.max + margin,
             max_encoder_jump: [
                 per_tick(config.motor1.max_speed, e.motor1_ppr).max(2),
-                per_tick(max_link_speed, e.link_ppr).max(2),
+                per_tick(config.max_output_speed(), e.link_ppr).max(2),
                 per_tick(config.motor2.max_speed, e.motor2_ppr).max(2),
             ],
             max_missed_reads: 5,
@@ -635,9 +654,9 @@ mod tests {
         let l = SafetyLimits::from_config(&c, 1e-3).unwrap();
         assert_eq!(l.max_deflection, c.vsam.deflection_limit);
         assert_eq!(l.max_current, [6.6, 15.0]);
-        assert!((l.max_link_speed - 4.0 * c.motor1.max_speed / 100.0).abs() < 1e-12);
-        // Motor 1 at 1640 rpm: 171.7 rad/s * 1 ms * 4000 / 2 pi = 109.3 counts per tick.
-        assert_eq!(l.max_encoder_jump[0], 438);
+        assert!((l.max_link_speed - 16.0 * c.motor1.max_speed / 100.0).abs() < 1e-12);
+        // Motor 1 at 1640 rpm: 171.7 rad/s * 1 ms * 4000 / 2 pi = 109.3 counts per tick, x16.
+        assert_eq!(l.max_encoder_jump, [1750, 175, 3712]);
         assert!(l.roller_min < c.rollers.min && l.roller_max > c.rollers.max);
     }
 

@@ -451,3 +451,88 @@ fn setup_errors_name_the_problem() {
     assert!(e.to_string().contains("limits.max_deflection = -1"), "{e}");
     assert_eq!(channel_index("safety_fault"), Some(RUN_CHANNELS.len() - 3));
 }
+
+/// A device whose link turns at a constant `speed` (rad/s) on its own clock, one sample per
+/// control tick, decoded by the host's `SensorDecoder` (as a Python driver's readings are).
+struct Spinning {
+    decoder: vssea_core::protocol::SensorDecoder,
+    speed: f64,
+    dt: f64,
+    /// Motor-2 counts that put the rollers at the soft end.
+    m2: i64,
+}
+
+impl Backend for Spinning {
+    fn sample(&mut self, tick: u64) -> Result<Reading, BackendError> {
+        let per_rad = 40_000.0 / std::f64::consts::TAU; // link: 10000 ppr x4
+        let link = (self.speed * tick as f64 * self.dt * per_rad).round() as i64;
+        let frame = vssea_core::protocol::SensorFrame {
+            counts: [0, link, self.m2],
+            currents: [0.0, 0.0],
+            command_seq: 0,
+            status: vssea_core::protocol::DeviceStatus::ENABLED,
+        };
+        Ok(Reading {
+            sensors: self.decoder.sample(tick, &frame),
+            status: vssea_core::protocol::DeviceStatus::ENABLED,
+            fresh: true,
+        })
+    }
+
+    fn apply(&mut self, _c: &Commands, _enable: bool) -> Result<(), BackendError> {
+        Ok(())
+    }
+
+    fn safe_stop(&mut self) {}
+}
+
+#[test]
+fn link_speed_after_skipped_deadlines_is_not_overestimated() {
+    // The link turns at 5 rad/s, the limit is 8 rad/s. A 4 ms stall skips deadlines: the
+    // reading after the gap is several periods of motion, and the speed estimate must divide
+    // it by those periods (before: by one, reading ~2x the speed after the low-pass, a
+    // `link_speed_limit` fault). On a loaded machine more deadlines pass: more gaps, same end.
+    let cfg = ActuatorConfig::paper_prototype();
+    let mut sc = busy_scenario(&cfg, 0.3);
+    sc.controller.motor2_mode = vssea_core::control::Motor2Mode::Off;
+    let cal = vssea_core::protocol::Calibration::from_config(&cfg).unwrap();
+    let mut be = Spinning {
+        decoder: vssea_core::protocol::SensorDecoder::new(&cfg, &cal, 50.0, sc.dt).unwrap(),
+        speed: 5.0,
+        dt: sc.dt,
+        m2: (cfg.rollers.max / cfg.eta() * 4000.0 / std::f64::consts::TAU).round() as i64,
+    };
+    let mut limits = vssea_core::safety::SafetyLimits::from_config(&cfg, sc.dt).unwrap();
+    limits.max_link_speed = 8.0;
+    limits.max_deflection = 10.0; // the gear stays at 0 while the link turns
+    let opts = RunOptions {
+        max_consecutive_overruns: 0,
+        limits: Some(limits),
+        ..RunOptions::default()
+    };
+    let log = run(&cfg, &sc, &mut be, &opts, &never_stop(), &mut |row| {
+        if row.tick as u64 == 150 {
+            std::thread::sleep(Duration::from_millis(4));
+        }
+        true
+    })
+    .unwrap();
+    let s = log.summary;
+    assert!(s.missed >= 3, "the stall skipped deadlines: {s:?}");
+    assert_eq!(s.stop, StopReason::Completed, "{s:?}");
+    // After the gap the estimate is the true speed (within the counts' quantization, 0.16
+    // rad/s per tick before the low-pass; before the fix: 9-10 rad/s).
+    let w = log.channel("est_w_l").unwrap();
+    let missed = log.channel("missed").unwrap();
+    let after = (151..w.len()).find(|&i| missed[i] == 0.0).unwrap();
+    assert!(
+        (w[after] - 5.0).abs() < 0.5,
+        "est_w_l {} after the gap",
+        w[after]
+    );
+    let worst = w
+        .iter()
+        .filter(|x| x.is_finite())
+        .fold(0.0f64, |a, &x| a.max(x));
+    assert!(worst < 5.5, "largest est_w_l {worst}");
+}
