@@ -3,8 +3,8 @@
 naming them (with the line of a TOML error), resolves its defaults like the core, and
 configures ``vssea.device.connect`` / ``vssea run --device-config``. The end-to-end test
 calibrates ``vssea emulate`` (encoders offset from power-up) with ``vssea calibrate --save``,
-then runs an experiment from the saved file on a second emulator with the same offsets (the
-emulator serves one host session: request 6 in /tmp/issue5-py-requests.md)."""
+then runs an experiment from the saved file on the same emulator (each host process is a new
+session of the device)."""
 
 import json
 import subprocess
@@ -131,13 +131,11 @@ def test_cli_calibrates_into_the_file_and_runs_from_it(tmp_path):
     with EmulatorProcess("--spring", "sdm", "--watchdog-ms", "50", "--encoder-offset", offset) as emu:
         D.DeviceConfig(emu.address, actuator=vssea.ActuatorConfig.paper_prototype()).to_toml(path)
         r = _cli("calibrate", "--device-config", str(path), "--save")
-        emu.stop()
-    assert r.returncode == 0, r.stderr
-    assert [ln.split(":")[0] for ln in r.stdout.splitlines() if ln.startswith("step")] == [f"step {i}/4" for i in range(1, 5)]
-    zero = D.DeviceConfig.from_toml(path).calibration["zero_counts"]
-    assert zero[:2] == list(OFFSET[:2]) and abs(zero[2] - OFFSET[2]) <= 2, zero
-    # A second emulator, same power-up offsets: the run from the file reads calibrated angles.
-    with EmulatorProcess("--spring", "sdm", "--watchdog-ms", "50", "--encoder-offset", offset) as emu:
+        assert r.returncode == 0, r.stderr
+        assert [ln.split(":")[0] for ln in r.stdout.splitlines() if ln.startswith("step")] == [f"step {i}/4" for i in range(1, 5)]
+        zero = D.DeviceConfig.from_toml(path).calibration["zero_counts"]
+        assert zero[:2] == list(OFFSET[:2]) and abs(zero[2] - OFFSET[2]) <= 2, zero
+        # The same emulator, a new host process: the run from the file reads calibrated angles.
         r = _cli(
             "run", "fig13", "--variant", "fast", "--set", "hold=0.1", "--set", "start=0.1", "--set", "frequency=2.0",
             "--device", emu.address, "--device-config", str(path), "--out", str(tmp_path), "--quiet",

@@ -28,6 +28,7 @@ from test_emulator import EmulatorProcess
 
 import vssea
 from vssea import device as D
+from vssea import protocol as P
 
 TOL_PUNCTUAL = 2e-3
 TOL_LATE = 2.5e-2
@@ -180,9 +181,12 @@ def test_runner_killed_mid_run_trips_the_emulator_watchdog():
                 runner.kill()
             runner.communicate(timeout=30)  # reap it and close the pipes
         time.sleep(0.1)  # well past the 5 ms timeout
+        # A new host (a status query) is a new session: answered, and the trip stays latched.
+        with P.Link(emu.address) as link:
+            frame = link.query(timeout=2.0)
+        status = frame.status_names if frame is not None else "no answer"
         last = _stop(emu)
-    # Observed through the emulator's exit line (a status query from a new host is not answered
-    # while the device still tracks the killed host's sequence numbers).
+    assert "watchdog_tripped" in status and "enabled" not in status, status
     m = re.search(r"last enabling command in period (\d+), currents zeroed in period (\d+)", last)
     assert m, last
     assert "applied currents [0.0, 0.0] A" in last
@@ -202,25 +206,24 @@ def test_run_device_cli_bad_address_is_one_line():
 
 def test_calibration_homes_against_vssea_emulate_and_the_next_run_uses_it():
     """The core's guided calibration over UDP against ``vssea emulate`` whose encoders count from
-    power-up offsets (its world at rest, rollers at the soft end stop); then a run on a second
-    emulator with the same offsets reads the calibrated angles. Two emulators: the emulator
-    serves one host session (request 6 in /tmp/issue5-py-requests.md)."""
+    power-up offsets (its world at rest, rollers at the soft end stop); then a run on the *same*
+    emulator reads the calibrated angles: the run is a new host (a fresh socket whose sequence
+    starts at 1 again) and the device starts a new session for it."""
     offset = (123_456, -98_765, 4_242_424)
     args = ("--spring", SPRING, "--watchdog-ms", "50", "--encoder-offset", ",".join(map(str, offset)))
     lines = []
     with EmulatorProcess(*args) as emu:
         dev = _device(emu.address)
         cal, rep = dev.calibrate(out=lines.append)[:2]
+        r = dev.experiment("fig13_fast", duration=0.5)
         last = _stop(emu)
     assert cal["zero_counts"][:2] == list(offset[:2]) and abs(cal["zero_counts"][2] - offset[2]) <= 2, cal
     assert rep["stop"] == "max" and rep["backed_off"], rep
     assert [ln.split(":")[0] for ln in lines if ln.startswith("step")] == [f"step {i}/4" for i in range(1, 5)]
     assert dev.calibration == cal and "applied currents [0.0, 0.0] A" in last, last
-    with EmulatorProcess(*args) as emu:
-        r = _device(emu.address, calibration=cal).experiment("fig13_fast", duration=0.5)
-        _stop(emu)
     assert r.completed, r.summary
     cfg = vssea.ActuatorConfig.paper_prototype()
+    # The rollers end the calibration at the soft end stop, where the run starts.
     assert abs(r["meas_q_l"][0]) < 1e-3 and abs(r["meas_x_r"][0] - cfg["rollers.max"]) < 1e-3
 
 

@@ -9,7 +9,11 @@
 //! computed from sample `k` acts over `[t_k, t_k+1]`); a late command acts one period later.
 //!
 //! Frames from the host carry one sequence counter; the device drops frames whose sequence
-//! is not newer than the last it took (duplicates, reordering) and counts them. Rejected
+//! is not newer than the last it took from that host (duplicates, reordering) and counts
+//! them. A valid frame from a new sender address starts a new host session (the sequence
+//! check starts afresh: every host counts from 1), so one emulator serves a calibration, a
+//! run, a killed runner's successor and a `protocol.Link` tool in turn; the watchdog latch
+//! survives the change of host. Rejected
 //! frames (bad CRC, ...) are counted, never acted on. The device-side [`Watchdog`] zeroes
 //! both currents when no valid command arrived within its timeout while enabled, latched
 //! until a watchdog reset.
@@ -312,6 +316,7 @@ pub struct Emulator<H> {
     peer: Option<SocketAddr>,
     seq: u32,
     last_host_seq: Option<u32>,
+    sessions: u64,
     applied: Commands,
     enabled: bool,
     command_seq: u32,
@@ -366,6 +371,7 @@ impl<H: Hardware> Emulator<H> {
             peer: None,
             seq: 0,
             last_host_seq: None,
+            sessions: 0,
             applied: Commands::default(),
             enabled: false,
             command_seq: 0,
@@ -382,6 +388,12 @@ impl<H: Hardware> Emulator<H> {
     /// Faults injected so far: `(sensor frames sent, datagrams received)`.
     pub fn injected(&self) -> (FaultCounts, FaultCounts) {
         (self.outgoing.counts, self.incoming.counts)
+    }
+
+    /// Host sessions started: valid frames from a sender address other than the last one's
+    /// (the first host is session 1). Each starts a fresh sequence check.
+    pub fn sessions(&self) -> u64 {
+        self.sessions
     }
 
     /// Periods run since the emulator was bound (over every `run` call).
@@ -452,7 +464,18 @@ impl<H: Hardware> Emulator<H> {
                 return false;
             }
         };
-        if matches!(m.payload, Payload::Sensors(_)) || !newer(m.seq, self.last_host_seq) {
+        if matches!(m.payload, Payload::Sensors(_)) {
+            self.stats.dropped += 1;
+            return false;
+        }
+        if self.peer != Some(from) {
+            // A valid frame from a new sender address: a new host session. Its sequence
+            // numbers are its own (every host starts at 1), so the check starts afresh; the
+            // watchdog latch stays, so a new host cannot clear a trip by accident.
+            self.last_host_seq = None;
+            self.sessions += 1;
+        }
+        if !newer(m.seq, self.last_host_seq) {
             self.stats.dropped += 1;
             return false;
         }
@@ -951,5 +974,68 @@ impl Backend for UdpHardware {
 
     fn safe_stop(&mut self) {
         self.stop();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::Mode;
+    use crate::dynamics::SpringModel;
+    use crate::sim::Scenario;
+    use crate::ActuatorConfig;
+
+    fn emulator(watchdog_us: u64) -> Emulator<crate::hardware::SimulatedHardware<'static>> {
+        let cfg = ActuatorConfig::paper_prototype();
+        let mut sc = Scenario::new(&cfg, Mode::GearPosition, 1.0);
+        sc.plant.spring = SpringModel::SmallDeflection;
+        let hw = crate::runner::simulated_backend(&cfg, None, &sc).unwrap();
+        let opts = EmulatorOptions {
+            watchdog_timeout_us: watchdog_us,
+            ..EmulatorOptions::default()
+        };
+        Emulator::bind(hw, "127.0.0.1:0", opts).unwrap()
+    }
+
+    fn command(seq: u32, i_m1: f32, enable: bool) -> ([u8; MAX_FRAME_LEN], usize) {
+        let msg = Message {
+            seq,
+            timestamp_us: 0,
+            payload: Payload::Command(CommandFrame {
+                currents: [i_m1, 0.0],
+                flags: CommandFlags::NONE.with(CommandFlags::ENABLE, enable),
+            }),
+        };
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let n = encode(&msg, &mut buf).unwrap();
+        (buf, n)
+    }
+
+    #[test]
+    fn a_new_sender_address_is_a_new_session_with_the_latch_kept() {
+        let mut emu = emulator(1_000);
+        let a: SocketAddr = "127.0.0.1:9".parse().unwrap();
+        let b: SocketAddr = "127.0.0.1:10".parse().unwrap();
+        for seq in 1..=300 {
+            let (f, n) = command(seq, 0.0, false);
+            assert!(emu.handle(&f[..n], a));
+        }
+        let (f, n) = command(301, 0.5, true);
+        assert!(emu.handle(&f[..n], a));
+        std::thread::sleep(Duration::from_millis(5));
+        emu.poll_watchdog();
+        assert!(emu.watchdog().tripped());
+        // Host b starts at 1: taken (a new session), but it does not clear the latch.
+        let (f, n) = command(1, 0.5, true);
+        assert!(
+            emu.handle(&f[..n], b),
+            "the new host's first frame is taken"
+        );
+        assert_eq!((emu.sessions(), emu.peer), (2, Some(b)));
+        assert!(emu.watchdog().tripped() && emu.applied() == Commands::default());
+        // Within b's session the sequence check holds: a duplicate is dropped.
+        let dropped = emu.stats().dropped;
+        assert!(!emu.handle(&f[..n], b));
+        assert_eq!(emu.stats().dropped, dropped + 1);
     }
 }

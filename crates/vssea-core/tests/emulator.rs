@@ -1,0 +1,142 @@
+//! Contract: the device emulator's host sessions and its watchdog record, over real loopback
+//! sockets (the emulator in a thread).
+//!
+//! - A valid frame from a new sender address starts a new host session: a second host whose
+//!   sequence starts at 1 again (a run after a calibration, a runner after a killed one) is
+//!   heard, and the watchdog latch survives the change of host.
+//!
+//! (The same at the frame level, without the device's clock, is a unit test in `udp.rs`.)
+//!
+//! These tests assert states and counters, never timing: the waits are generous (a loaded
+//! 2-core machine can stall a thread for tens of ms) and a silence that trips the watchdog
+//! only gets more certain on a slower machine.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use vssea_core::control::{Commands, Mode, Motor2Mode};
+use vssea_core::dynamics::SpringModel;
+use vssea_core::protocol::{Calibration, DeviceStatus, SensorDecoder};
+use vssea_core::runner::simulated_backend;
+use vssea_core::sim::Scenario;
+use vssea_core::udp::{Emulator, EmulatorOptions, UdpHardware};
+use vssea_core::ActuatorConfig;
+
+#[path = "common/loopback.rs"]
+mod loopback;
+
+/// One at a time: each test runs an emulator in real time.
+use loopback::REAL_TIME;
+
+struct StopOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for StopOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+fn world(cfg: &ActuatorConfig) -> Scenario<'static> {
+    let mut sc = Scenario::new(cfg, Mode::GearPosition, 1.0);
+    sc.plant.spring = SpringModel::SmallDeflection;
+    sc.controller.motor2_mode = Motor2Mode::Off;
+    sc
+}
+
+fn host(cfg: &ActuatorConfig, addr: std::net::SocketAddr) -> UdpHardware {
+    let cal = Calibration::from_config(cfg).unwrap();
+    let dec = SensorDecoder::new(cfg, &cal, 50.0, 1e-3).unwrap();
+    // A generous read timeout: a loaded machine may stall the emulator thread.
+    UdpHardware::connect(addr, dec, Duration::from_millis(50)).unwrap()
+}
+
+/// Read until `pred(status)` holds or `limit` passes; returns whether it held.
+fn read_until(hw: &mut UdpHardware, limit: Duration, pred: impl Fn(DeviceStatus) -> bool) -> bool {
+    let end = Instant::now() + limit;
+    while Instant::now() < end {
+        vssea_core::hardware::Hardware::read(hw);
+        if hw.fresh() && pred(hw.device_status()) {
+            return true;
+        }
+    }
+    false
+}
+
+fn send(hw: &mut UdpHardware, i_m1: f64) {
+    vssea_core::hardware::Hardware::write(hw, &Commands { i_m1, i_m2: 0.0 });
+}
+
+#[test]
+fn a_new_host_address_starts_a_new_session_and_the_latch_stays() {
+    let _serial = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let cfg = ActuatorConfig::paper_prototype();
+    let sc = world(&cfg);
+    let opts = EmulatorOptions {
+        // Short enough to trip in the test's silence, long against a loaded machine's
+        // stalls while the hosts talk (they only need the device to answer).
+        watchdog_timeout_us: 20_000,
+        ..EmulatorOptions::default()
+    };
+    let mut emu = Emulator::bind(
+        simulated_backend(&cfg, None, &sc).unwrap(),
+        "127.0.0.1:0",
+        opts,
+    )
+    .unwrap();
+    let addr = emu.local_addr().unwrap();
+    let stop = AtomicBool::new(false);
+    let sessions = std::thread::scope(|s| {
+        let dev = s.spawn(|| {
+            emu.run(None, &stop).unwrap();
+            emu
+        });
+        let guard = StopOnDrop(&stop);
+        // Host A: 300 frames (its sequence far past 1), then it enables motor 1 and dies.
+        let mut a = host(&cfg, addr);
+        assert!(a.wait_for_device(Duration::from_secs(2)).unwrap());
+        for _ in 0..300 {
+            send(&mut a, 0.0);
+        }
+        assert!(read_until(&mut a, Duration::from_secs(2), |_| true));
+        a.set_enabled(true);
+        send(&mut a, 0.3);
+        assert!(
+            read_until(&mut a, Duration::from_secs(5), |st| st
+                .contains(DeviceStatus::WATCHDOG_TRIPPED)),
+            "host A's silence must trip the watchdog"
+        );
+        drop(a);
+        // Host B: a fresh socket whose sequence starts at 1 again. It is heard (the device
+        // sends to it), and its enabling commands do not clear the latch.
+        let mut b = host(&cfg, addr);
+        assert!(
+            b.wait_for_device(Duration::from_secs(2)).unwrap(),
+            "the device never answered the second host"
+        );
+        b.set_enabled(true);
+        for _ in 0..20 {
+            send(&mut b, 0.3);
+            vssea_core::hardware::Hardware::read(&mut b);
+        }
+        assert!(read_until(&mut b, Duration::from_secs(2), |st| st
+            .contains(DeviceStatus::WATCHDOG_TRIPPED)
+            && !st.contains(DeviceStatus::ENABLED)));
+        // Only the explicit reset clears it; then host B's commands are applied (sent
+        // between reads, so the re-armed watchdog stays fed).
+        b.reset_watchdog();
+        let end = Instant::now() + Duration::from_secs(5);
+        let mut enabled = false;
+        while !enabled && Instant::now() < end {
+            send(&mut b, 0.3);
+            vssea_core::hardware::Hardware::read(&mut b);
+            let st = b.device_status();
+            enabled = b.fresh()
+                && st.contains(DeviceStatus::ENABLED)
+                && !st.contains(DeviceStatus::WATCHDOG_TRIPPED);
+        }
+        assert!(enabled, "host B enables after its reset");
+        b.stop();
+        drop(guard);
+        dev.join().unwrap().sessions()
+    });
+    assert_eq!(sessions, 2);
+}
