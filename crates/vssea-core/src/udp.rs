@@ -401,7 +401,8 @@ impl<H: Hardware> Emulator<H> {
         self.periods
     }
 
-    /// When the watchdog tripped, if it did.
+    /// When the watchdog tripped, if it is tripped: recorded wherever the latch first set (the
+    /// period's poll, or a command taken after the deadline, which `Watchdog::command` polls).
     pub fn watchdog_trip(&self) -> Option<WatchdogTrip> {
         let (last_command_us, tripped_us) = self.watchdog.trip()?;
         Some(WatchdogTrip {
@@ -485,7 +486,14 @@ impl<H: Hardware> Emulator<H> {
         match m.payload {
             Payload::Command(c) => {
                 let enable = c.flags.contains(CommandFlags::ENABLE);
-                if self.watchdog.command(self.now_us(), enable) {
+                let was = self.watchdog.tripped();
+                let accepted = self.watchdog.command(self.now_us(), enable);
+                if !was && self.watchdog.tripped() {
+                    // The command came after the deadline and before the period's poll: the
+                    // trip is detected here, and recorded and acted on here.
+                    self.note_trip();
+                }
+                if accepted {
                     if enable {
                         self.last_command_period = Some(self.periods);
                     }
@@ -593,10 +601,17 @@ impl<H: Hardware> Emulator<H> {
         let was = self.watchdog.tripped();
         if self.watchdog.poll(self.now_us()) {
             if !was {
-                self.trip_period = Some(self.periods);
+                self.note_trip();
             }
             self.zero();
         }
+    }
+
+    /// The watchdog latch has just set (in a poll or while taking a command): record the
+    /// period and zero the currents.
+    fn note_trip(&mut self) {
+        self.trip_period = Some(self.periods);
+        self.zero();
     }
 
     fn transmit(&mut self, d: &Datagram) {
@@ -1009,6 +1024,28 @@ mod tests {
         let mut buf = [0u8; MAX_FRAME_LEN];
         let n = encode(&msg, &mut buf).unwrap();
         (buf, n)
+    }
+
+    #[test]
+    fn a_trip_detected_while_taking_a_late_command_is_recorded() {
+        // 1 ms timeout; the second command comes 5 ms after the first with no period (no
+        // poll) between: the latch sets inside Watchdog::command.
+        let mut emu = emulator(1_000);
+        let host: SocketAddr = "127.0.0.1:9".parse().unwrap();
+        let (b, n) = command(1, 0.5, true);
+        assert!(emu.handle(&b[..n], host));
+        assert_eq!(emu.applied().i_m1, 0.5);
+        std::thread::sleep(Duration::from_millis(5));
+        let (b, n) = command(2, 0.5, true);
+        emu.handle(&b[..n], host);
+        assert!(emu.watchdog().tripped());
+        let trip = emu.watchdog_trip().expect("the trip is recorded");
+        assert_eq!(trip.trip_period, 0);
+        assert_eq!(trip.last_command_period, Some(0));
+        assert!(trip.tripped_us - trip.last_command_us > 1_000, "{trip:?}");
+        // Zeroed at once, not only at the next poll.
+        assert_eq!(emu.applied(), Commands::default());
+        assert!(!emu.status().contains(DeviceStatus::ENABLED));
     }
 
     #[test]
