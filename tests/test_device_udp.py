@@ -12,9 +12,9 @@ on a punctual link (no missed deadline, no stale reading) the link angle stayed 
 1.4e-3 rad of the simulation (the currents cross the wire as f32, and the host's first
 deadline falls a fraction of a period after the device's send), so :data:`TOL_PUNCTUAL` is
 2e-3 rad (13 link-encoder counts); with some late or held commands (up to 48 missed deadlines
-in 10 s under load) it stayed within 7.5e-3 rad, so :data:`TOL_LATE` is 2.5e-2 rad. The
-device's world clock starts when the emulator starts, so the experiment has no time-dependent
-load (its reference comes from the host)."""
+in 10 s under load) it stayed within 7.5e-3 rad, so :data:`TOL_LATE` is 2.5e-2 rad. ``vssea
+emulate --experiment`` holds its world clock (plant, load profile) until the runner's first
+enabling command, so a time-dependent load (fig10's step) lines up tick for tick too."""
 
 import re
 import subprocess
@@ -90,6 +90,36 @@ def test_ten_second_experiment_matches_the_simulation():
     assert err <= (TOL_PUNCTUAL if punctual else TOL_LATE), (err, punctual, r.summary, last)
     assert abs(r["meas_q_l"][-1] - s["meas_q_l"][-1]) <= TOL_LATE
     assert "watchdog not tripped" in last and _counters(last, "stats")["bad_crc"] == 0
+
+
+def test_a_time_dependent_load_lines_up_with_the_simulation_tick_for_tick():
+    """fig10_stiff: the link held at pi/2, a 10 Nm load step at 2.5 s. ``vssea emulate
+    --experiment`` holds its world clock until the runner's first enabling command, so the load
+    step comes at run tick 2500, as in the simulation (without the hold it comes as many periods
+    early as the emulator ran before the run: seconds). The dip (0.015 rad in the simulation)
+    starts within 3 ticks of the simulation's, and the link stays within TOL_LATE of it."""
+    name = "fig10_stiff"
+    with EmulatorProcess("--spring", SPRING, "--experiment", name, "--watchdog-ms", "50") as emu:
+        time.sleep(0.5)  # the emulator runs (held) before the host comes, as from a shell
+        r = _device(emu.address).experiment(name)
+        last = _stop(emu)
+    assert r.completed, r.summary["stop_reason"]
+    _accounting(r)
+    held = int(re.search(r"world clock held (\d+) periods", last).group(1))
+    assert held >= 500, last
+    s = vssea.Simulator(spring=SPRING).experiment(name)
+    fresh = r["fresh"] == 1
+    t = s.t
+
+    def dip(q, ok):
+        k = np.flatnonzero(ok & (t > 2.0) & (np.abs(q - np.pi / 2) > 5e-3))
+        return int(k[0]) if k.size else None
+
+    k_sim, k_udp = dip(s["meas_q_l"], np.ones_like(fresh)), dip(r["meas_q_l"], fresh)
+    assert k_sim is not None and k_udp is not None and abs(k_udp - k_sim) <= 3, (k_udp, k_sim, r.summary)
+    window = fresh & (t > 2.4)
+    err = np.max(np.abs(r["meas_q_l"][window] - s["meas_q_l"][window]))
+    assert err <= TOL_LATE, (err, r.summary, last)
 
 
 # (emulator options, what must have been injected, the counters that must show it)

@@ -349,6 +349,7 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         sensor_faults=faults if args.faults_on in ("sensors", "both") else None,
         command_faults=dict(faults, seed=args.fault_seed + 1) if args.faults_on in ("commands", "both") else None,
         encoder_offset=args.encoder_offset,
+        hold_until_enabled=args.hold,
     )
     print(f"vssea emulator on {emu.address}", flush=True)
     # SIGTERM and Ctrl-C both end the run at a period boundary; the counters are printed.
@@ -383,8 +384,9 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         c = r.get(f"injected_{side}", {})
         if any(v for k, v in c.items() if k != "frames"):
             injected += f"; injected into {side}: " + ", ".join(f"{k} {v}" for k, v in c.items())
+    world = f"world clock held {r.get('held_periods', 0)} periods; " if emu.hold_until_enabled else ""
     print(
-        f"vssea emulator: {r.get('periods', 0)} periods; {stats}; {wd}; "
+        f"vssea emulator: {r.get('periods', 0)} periods; {stats}; {wd}; {world}sessions {r.get('sessions', 0)}; "
         f"applied currents {r.get('applied', [0.0, 0.0])} A{injected}",
         flush=True,
     )
@@ -528,6 +530,13 @@ def _parser() -> argparse.ArgumentParser:
         metavar="A,B,C",
         help="counts added to the raw encoder counts (motor 1, link, motor 2): encoders that count from power-up, so "
         "the host must calibrate (default 0,0,0)",
+    )
+    em.add_argument(
+        "--hold",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="hold the world clock (plant, load profile) until the first enabling command, so a run lines up with the "
+        "simulation tick for tick (default: on with --experiment or --spec)",
     )
     em.set_defaults(func=_cmd_emulate)
     return p

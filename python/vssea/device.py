@@ -143,6 +143,10 @@ class Emulator:
     - ``encoder_offset``: counts ``(motor 1, link, motor 2)`` added to the raw counts the device
       sends (incremental encoders count from where they were powered up), so the host must
       calibrate (:meth:`Device.calibrate`) before the angles mean anything.
+    - ``hold_until_enabled``: do not step the world (plant, load profile clock) until the first
+      enabling command, so the host's first tick is the world's tick 0 and a time-dependent load
+      (fig10's step) lines up with :meth:`Simulator.run_spec`; default: on when ``experiment`` or
+      ``spec`` gives the world, off for the actuator at rest.
     """
 
     def __init__(
@@ -158,8 +162,11 @@ class Emulator:
         sensor_faults: Mapping | None = None,
         command_faults: Mapping | None = None,
         encoder_offset: tuple[int, int, int] | None = None,
+        hold_until_enabled: bool | None = None,
     ) -> None:
         sim = simulator if simulator is not None else Simulator()
+        if hold_until_enabled is None:
+            hold_until_enabled = experiment is not None or spec is not None
         world = world_spec(sim, experiment, spec)
         for name, v, lo, hi in (("watchdog_ms", watchdog_ms, 1e-3, 1e4), ("command_window_ms", command_window_ms, 0.0, 1e3)):
             if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
@@ -176,8 +183,10 @@ class Emulator:
             dict(sensor_faults) if sensor_faults else None,
             dict(command_faults) if command_faults else None,
             _offset(encoder_offset),
+            bool(hold_until_enabled),
         )
         self.world = world
+        self.hold_until_enabled = bool(hold_until_enabled)
         self.encoder_offset = tuple(encoder_offset) if encoder_offset is not None else (0, 0, 0)
 
     @property
@@ -194,7 +203,9 @@ class Emulator:
         return self._h.wait(timeout)
 
     def result(self) -> dict | None:
-        """After the end: ``periods``, ``period`` (s), link ``stats``, ``watchdog_tripped``,
+        """After the end: ``periods``, ``period`` (s), ``world_ticks`` (periods the world was
+        stepped), ``held_periods`` (held before the first enabling command), ``sessions`` (hosts
+        heard in turn), link ``stats``, ``watchdog_tripped``,
         ``watchdog_trip`` (``last_command_period``, ``trip_period``, device µs of both), ``applied``
         currents (A), ``injected_sensors`` / ``injected_commands`` fault counts, ``error``."""
         return self._h.result()

@@ -132,6 +132,12 @@ pub struct EmulatorOptions {
     pub sensor_faults: LinkFaults,
     /// Faults injected into the datagrams the device receives (commands, resets). Default none.
     pub command_faults: LinkFaults,
+    /// Hold the world clock until the first enabling command: the device samples and sends
+    /// every period, but does not step its hardware (the plant and its load profile's clock)
+    /// until a command with `enable` set has been applied, so the period that command answers
+    /// is the world's tick 0, as in `sim::run_into`. Counted in [`Emulator::held_periods`].
+    /// Default false (the world runs from the first period).
+    pub hold_until_enabled: bool,
 }
 
 impl Default for EmulatorOptions {
@@ -142,6 +148,7 @@ impl Default for EmulatorOptions {
             watchdog_timeout_us: DEFAULT_WATCHDOG_US,
             sensor_faults: LinkFaults::default(),
             command_faults: LinkFaults::default(),
+            hold_until_enabled: false,
         }
     }
 }
@@ -327,6 +334,8 @@ pub struct Emulator<H> {
     periods: u64,
     last_command_period: Option<u64>,
     trip_period: Option<u64>,
+    world_ticks: u64,
+    held_periods: u64,
 }
 
 /// When the device watchdog tripped, in device periods and device time.
@@ -382,6 +391,8 @@ impl<H: Hardware> Emulator<H> {
             periods: 0,
             last_command_period: None,
             trip_period: None,
+            world_ticks: 0,
+            held_periods: 0,
         })
     }
 
@@ -394,6 +405,17 @@ impl<H: Hardware> Emulator<H> {
     /// (the first host is session 1). Each starts a fresh sequence check.
     pub fn sessions(&self) -> u64 {
         self.sessions
+    }
+
+    /// Periods the hardware (the world) was stepped: `periods() - held_periods()`.
+    pub fn world_ticks(&self) -> u64 {
+        self.world_ticks
+    }
+
+    /// Periods the world clock was held before the first enabling command
+    /// ([`EmulatorOptions::hold_until_enabled`]; 0 without it).
+    pub fn held_periods(&self) -> u64 {
+        self.held_periods
     }
 
     /// Periods run since the emulator was bound (over every `run` call).
@@ -589,8 +611,14 @@ impl<H: Hardware> Emulator<H> {
             let fresh = self.receive(tick_start + self.opts.command_window, true)?;
             self.stats.missed += u64::from(!fresh);
             self.poll_watchdog();
-            let applied = self.applied;
-            self.hw.write(&applied);
+            if self.opts.hold_until_enabled && self.world_ticks == 0 && !self.enabled {
+                // The world waits for its first enabling command (sampled, not stepped).
+                self.held_periods += 1;
+            } else {
+                let applied = self.applied;
+                self.hw.write(&applied);
+                self.world_ticks += 1;
+            }
             k += 1;
             self.periods += 1;
         }

@@ -218,6 +218,11 @@ struct EmulatorEnd {
     trip: Option<WatchdogTrip>,
     /// The device period, s.
     period: f64,
+    /// Periods the world was stepped, and held before the first enabling command.
+    world_ticks: u64,
+    held_periods: u64,
+    /// Host sessions (sender addresses in turn).
+    sessions: u64,
 }
 
 fn fault_counts<'py>(py: Python<'py>, c: &FaultCounts) -> PyResult<Bound<'py, PyDict>> {
@@ -344,6 +349,9 @@ fn emulator_thread(
         injected: emu.injected(),
         trip: emu.watchdog_trip(),
         period: opts_period,
+        world_ticks: emu.world_ticks(),
+        held_periods: emu.held_periods(),
+        sessions: emu.sessions(),
     })
 }
 
@@ -371,8 +379,10 @@ impl EmulatorHandle {
     /// (s) and `seed`. `encoder_offset` (counts: motor 1, link, motor 2) is added to the raw
     /// counts the device sends, as an incremental encoder counts from where it was powered up,
     /// so the host must calibrate (`SimulatedHardware::with_encoder_offset`).
+    /// `hold_until_enabled`: the world (plant, load clock) is not stepped until the first
+    /// enabling command (`EmulatorOptions::hold_until_enabled`).
     #[new]
-    #[pyo3(signature = (config, map, spec, address, watchdog_us, command_window_us, seconds=None, sensor_faults=None, command_faults=None, encoder_offset=None))]
+    #[pyo3(signature = (config, map, spec, address, watchdog_us, command_window_us, seconds=None, sensor_faults=None, command_faults=None, encoder_offset=None, hold_until_enabled=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -386,6 +396,7 @@ impl EmulatorHandle {
         sensor_faults: Option<&Bound<'_, PyDict>>,
         command_faults: Option<&Bound<'_, PyDict>>,
         encoder_offset: Option<[i64; 3]>,
+        hold_until_enabled: bool,
     ) -> R<Self> {
         let encoder_offset = encoder_offset.unwrap_or([0; 3]);
         let parsed: ScenarioSpec = serde_json::from_str(spec).map_err(|e| {
@@ -416,6 +427,7 @@ impl EmulatorHandle {
             watchdog_timeout_us: watchdog_us,
             sensor_faults: link_faults("sensor_faults", sensor_faults)?,
             command_faults: link_faults("command_faults", command_faults)?,
+            hold_until_enabled,
             ..EmulatorOptions::default()
         };
         let stop = Arc::new(AtomicBool::new(false));
@@ -504,7 +516,7 @@ impl EmulatorHandle {
         Ok(done)
     }
 
-    /// After the end: `{"periods", "period" (s), "stats": {sent, received, bad_crc, rejected,
+    /// After the end: `{"periods", "period" (s), "world_ticks", "held_periods", "sessions", "stats": {sent, received, bad_crc, rejected,
     /// dropped, missed, send_errors, superseded}, "watchdog_tripped", "watchdog_trip": None or
     /// {last_command_period, trip_period, last_command_us, tripped_us}, "applied": [A, A],
     /// "injected_sensors" / "injected_commands": {frames, lost, corrupted, duplicated,
@@ -523,6 +535,9 @@ impl EmulatorHandle {
         d.set_item("applied", e.applied.to_vec())?;
         d.set_item("error", e.error)?;
         d.set_item("period", e.period)?;
+        d.set_item("world_ticks", e.world_ticks)?;
+        d.set_item("held_periods", e.held_periods)?;
+        d.set_item("sessions", e.sessions)?;
         d.set_item("injected_sensors", fault_counts(py, &e.injected.0)?)?;
         d.set_item("injected_commands", fault_counts(py, &e.injected.1)?)?;
         let trip = match e.trip {
