@@ -34,11 +34,16 @@ TOL_PUNCTUAL = 2e-3
 TOL_LATE = 2.5e-2
 SPRING = "sdm"
 EXPERIMENT = "fig11_stiff_slow"
-# The host limits that depend on a machine that keeps time: after skipped deadlines the speed
-# estimate is a multi-period difference over one period and reads several times too fast, and
-# the encoder jump limit is below what the simulated motor reaches in a step. Loosened here and
-# named, so that only the faults under test stop a run.
-LIMITS = {"max_link_speed": 100.0, "max_encoder_jump": [10**7] * 3}
+
+
+# The safety limits are the defaults (they cover the paper's experiments, and speeds after
+# skipped deadlines are estimated over the gap), except for what a loaded 2-core machine needs:
+# either process is descheduled for 5 ms now and then by itself, which would trip the default
+# 5 ms device watchdog and make 5 stale readings in a row (link_lost at the default
+# max_missed_reads). So the device watchdog is 50 ms and the host allows as many stale readings
+# (50 at 1 kHz), and 10 overran or skipped ticks in a row (the scheduler's, not the loop's) are
+# not the `overruns` fault.
+LIMITS = {"max_missed_reads": 50}
 
 
 def _emulator(*args, watchdog_ms=50.0):
@@ -67,8 +72,11 @@ def _accounting(r: D.DeviceResult):
     assert int((r["missed"] == 1).sum()) == s["missed"]
     executed = r["missed"] == 0
     assert int((r["fresh"][executed] == 0).sum()) == s["stale_reads"] == r.link["missed"]
-    # Commands: one per fresh executed tick, plus the announce and the safe stop.
-    assert r.link["sent"] == s["executed"] - s["stale_reads"] + 2
+    # Commands: one per fresh executed tick, plus the announce and the safe stop at the end. A
+    # safety fault also stops on its own tick: instead of a fresh tick's command, or in addition
+    # on a stale tick (link_lost). Sends that fail (the emulator gone) are send errors.
+    stale_fault = s["stop"] == "fault" and r["fresh"][-1] == 0
+    assert r.link["sent"] + r.link["send_errors"] == s["executed"] - s["stale_reads"] + 2 + stale_fault, (r.link, s)
 
 
 def _stop(emu):
@@ -158,13 +166,13 @@ def test_injected_fault_ends_in_its_documented_state(fault):
     assert all(seen[k] > 0 for k in shows), seen
     # The documented end: the run completes (lost, damaged, stale and out-of-order frames are
     # replaced by the next ones), unless the losses happen to line up into limits.max_missed_reads
-    # (5) stale readings in a row, which is link_lost and a safe stop.
+    # stale readings in a row, which is link_lost and a safe stop.
     if r.completed:
         s = vssea.Simulator(spring=SPRING).experiment(EXPERIMENT, duration=2.0)
         fresh = r["fresh"] == 1
         assert np.max(np.abs(r["meas_q_l"][fresh] - s["meas_q_l"][fresh])) <= TOL_LATE
     else:
-        assert r.summary["fault"] == "link_lost" and np.nanmax(r["stale_in_row"]) >= 5, r.summary
+        assert r.summary["fault"] == "link_lost" and np.nanmax(r["stale_in_row"]) >= LIMITS["max_missed_reads"], r.summary
 
 
 def test_emulator_killed_mid_run_is_link_lost_and_a_safe_stop():
@@ -183,7 +191,7 @@ def test_emulator_killed_mid_run_is_link_lost_and_a_safe_stop():
     assert [f.name for f in ev] == ["link_lost"] and ev[0].tick == r.rows - 1
     # The fault tick sent zero current with the drivers disabled.
     assert r["enabled"][-1] == 0 and r["i_m1_cmd"][-1] == 0 and r["i_m2_cmd"][-1] == 0
-    assert np.nanmax(r["stale_in_row"]) >= 5
+    assert np.nanmax(r["stale_in_row"]) >= LIMITS["max_missed_reads"]
 
 
 def test_runner_killed_mid_run_trips_the_emulator_watchdog():

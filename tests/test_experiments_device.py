@@ -48,8 +48,10 @@ def test_named_experiment_on_the_sim_device_is_the_simulation(tmp_path):
 
 
 def test_named_experiment_on_the_emulator(tmp_path):
+    # Default limits, but a loaded 2-core machine stalls either process for 5 ms now and then:
+    # a 50 ms device watchdog and as many stale readings allowed on the host (50 at 1 kHz).
     with EmulatorProcess("--spring", SPRING, "--watchdog-ms", "50") as emu:
-        dev = D.connect(emu.address, limits={"max_link_speed": 100.0, "max_encoder_jump": [10**7] * 3})
+        dev = D.connect(emu.address, limits={"max_missed_reads": 50})
         run = E.run("fig13", variant="fast", simulator=dev, **SHORT)
         emu.stop()
     dev_meta = run.params["device"]

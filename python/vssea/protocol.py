@@ -200,9 +200,10 @@ def parse_address(address: str, default_port: int = 5005) -> tuple[str, int]:
 class Link:
     """A pure-Python UDP client of a device: send frames, receive sensor frames.
 
-    It keeps its own sequence counter (starting 1000 below 2^32, so that a runner connecting
-    afterwards, whose counter starts at 1, is heard). The device answers the sender of its last
-    valid frame, so a fresh :class:`Link` takes over the device from the previous host. Sending a
+    It keeps its own sequence counter, starting at 1 like every host: a frame from a new sender
+    address starts a new host session on the device (its sequence check starts afresh), and the
+    device answers the sender of its last valid frame, so a fresh :class:`Link` takes over the
+    device from the previous host, and a runner connecting afterwards takes it back. Sending a
     disabling command (:meth:`query`) is how to read the status without enabling anything; a
     latched watchdog trip stays latched until :meth:`reset_watchdog`.
     """
@@ -211,10 +212,7 @@ class Link:
         self.address = parse_address(address)
         self._sock = socket.socket(socket.AF_INET6 if ":" in self.address[0] else socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.connect(self.address)
-        # Start "before" 1 in serial-number order: a runner host connecting after this tool
-        # (its sequence starts at 1) is then newer than anything sent here, so the device
-        # hands over to it (the device keeps one sequence check for all hosts).
-        self.seq = (1 << 32) - 1000
+        self.seq = 1
         self._t0 = time.monotonic_ns()
 
     def close(self) -> None:
