@@ -16,6 +16,7 @@ in 10 s under load) it stayed within 7.5e-3 rad, so :data:`TOL_LATE` is 2.5e-2 r
 emulate --experiment`` holds its world clock (plant, load profile) until the runner's first
 enabling command, so a time-dependent load (fig10's step) lines up tick for tick too."""
 
+import json
 import re
 import subprocess
 import sys
@@ -128,6 +129,29 @@ def test_a_time_dependent_load_lines_up_with_the_simulation_tick_for_tick():
     window = fresh & (t > 2.4)
     err = np.max(np.abs(r["meas_q_l"][window] - s["meas_q_l"][window]))
     assert err <= TOL_LATE, (err, r.summary, last)
+
+
+def test_a_device_with_a_2_ms_period_runs_at_dt_2_ms(tmp_path):
+    """``vssea emulate --spec`` runs its device at the spec's ``dt`` (here 2 ms), and a run at
+    ``dt`` = 2 ms tells the host's UDP link that period (``UdpHardware::set_period``), from which
+    it takes the device's phase: the run completes, every tick is accounted for (500 rows for
+    1 s) and the link follows the simulation at the same ``dt``. (This end state does not tell the
+    call from its absence: the phase estimate from 50 frames assumed 1 ms apart lands, on a quiet
+    machine, on a whole number of 2 ms periods anyway; what differs is where in the period the
+    host's deadlines fall, a timing number.)"""
+    sim = vssea.Simulator(spring=SPRING)
+    spec = D.experiment_spec(sim, EXPERIMENT, duration=1.0, dt=2e-3)
+    path = tmp_path / "world.json"
+    path.write_text(json.dumps(spec))
+    with EmulatorProcess("--spring", SPRING, "--spec", str(path), "--watchdog-ms", "50") as emu:
+        r = _device(emu.address).run_spec(spec)
+        last = _stop(emu)
+    assert r.completed, (r.summary["stop_reason"], last)
+    _accounting(r)
+    assert r.rows == 500 and "watchdog not tripped" in last, last
+    s = sim.run_spec(spec)
+    fresh = r["fresh"] == 1
+    assert np.max(np.abs(r["meas_q_l"][fresh] - s["meas_q_l"][fresh])) <= TOL_LATE
 
 
 # (emulator options, what must have been injected, the counters that must show it)

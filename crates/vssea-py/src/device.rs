@@ -933,11 +933,14 @@ fn run_device<'py>(
             .into());
         }
         let decoder = SensorDecoder::new(&cfg, &cal, cutoff, sc.dt)?;
-        let hw = py
+        let mut hw = py
             .detach(|| {
                 UdpHardware::connect(address.as_str(), decoder, Duration::from_secs_f64(timeout))
             })
             .map_err(|e| Error(PyOSError::new_err(format!("{address}: {e}"))))?;
+        // The device runs at the spec's period: prepare() takes the device's phase from frame
+        // arrivals spaced by it (default 1 ms).
+        hw.set_period(Duration::from_secs_f64(sc.dt));
         Which::Udp(hw)
     } else if backend.extract::<&str>().is_ok_and(|b| b == "sim") {
         if parsed.needs_map() && core_map.is_none() {
@@ -1314,11 +1317,13 @@ fn calibrate_device<'py>(
             .into());
         }
         let decoder = SensorDecoder::new(&cfg, &cal, cutoff, dt)?;
-        let hw = py
+        let mut hw = py
             .detach(|| {
                 UdpHardware::connect(address.as_str(), decoder, Duration::from_secs_f64(timeout))
             })
             .map_err(|e| Error(PyOSError::new_err(format!("{address}: {e}"))))?;
+        // The device's period is the calibration's `dt` (see run_device).
+        hw.set_period(Duration::from_secs_f64(dt));
         Which::Udp(hw)
     } else if backend.extract::<&str>().is_ok_and(|b| b == "sim") {
         let (Some(p), Some(sc)) = (&parsed, &sc) else {
