@@ -137,6 +137,34 @@ fn lookups(map: &TorqueMap) {
     let a = time(&|x, q| view.lookup(x, q).torque);
     let b = time(&|x, q| view.torque_stiffness(x, q).1);
     let c = time(&|x, q| view.torque_axial(x, q).1);
+    // Scattered points (the 1024-point set of benches/mechanics.rs' "random" lookups).
+    let mut s = 1u64;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let traj: Vec<(f64, f64)> = (0..4096)
+        .map(|_| (lo + (hi - lo) * next(), 0.9 * next() - 0.45))
+        .collect();
+    let time = |f: &dyn Fn(f64, f64) -> f64| {
+        let mut best = f64::INFINITY;
+        for _ in 0..200 {
+            let t0 = std::time::Instant::now();
+            for &(x, q) in &traj {
+                black_box(f(black_box(x), black_box(q)));
+            }
+            best = best.min(t0.elapsed().as_nanos() as f64 / traj.len() as f64);
+        }
+        best
+    };
+    println!(
+        "random lookups, fastest chunk: lookup {:.1} ns, torque_stiffness {:.1} ns, torque_axial {:.1} ns",
+        time(&|x, q| view.lookup(x, q).torque),
+        time(&|x, q| view.torque_stiffness(x, q).1),
+        time(&|x, q| view.torque_axial(x, q).1)
+    );
     println!("trajectory lookups, fastest chunk: lookup {a:.1} ns, torque_stiffness {b:.1} ns, torque_axial {c:.1} ns");
 }
 
