@@ -1460,6 +1460,28 @@ fn to_py(py: Python<'_>, text: serde_json::Result<String>) -> R<Bound<'_, PyAny>
         .map_err(Error)
 }
 
+/// An optional section as plain Python data (None when the section is absent).
+fn section_to_py<'py, T: serde::Serialize>(
+    py: Python<'py>,
+    section: &Option<T>,
+) -> R<Option<Bound<'py, PyAny>>> {
+    section
+        .as_ref()
+        .map(|c| to_py(py, serde_json::to_string(c)))
+        .transpose()
+}
+
+/// An optional section from Python data (None or absent: no section); errors name `name`.
+fn section_from_py<T: serde::de::DeserializeOwned>(
+    value: Option<&Bound<'_, PyAny>>,
+    name: &str,
+) -> R<Option<T>> {
+    value
+        .filter(|v| !v.is_none())
+        .map(|v| from_py!(v, name))
+        .transpose()
+}
+
 /// A bench's device configuration (`vssea_core::device::DeviceConfig`): the actuator
 /// (`actuator_file`, relative to the file's directory, or an inline `[actuator]`), `[link]`
 /// (`address`, `period_us`, `read_timeout_us`, `watchdog_timeout_us`), and optional
@@ -1628,60 +1650,39 @@ impl PyDeviceConfig {
     /// (nominal). Assign a complete dict (as `Device.calibrate()` returns) or None.
     #[getter]
     fn calibration<'py>(&self, py: Python<'py>) -> R<Option<Bound<'py, PyAny>>> {
-        self.inner
-            .calibration
-            .as_ref()
-            .map(|c| to_py(py, serde_json::to_string(c)))
-            .transpose()
+        section_to_py(py, &self.inner.calibration)
     }
 
     #[setter]
     fn set_calibration(&mut self, value: Option<&Bound<'_, PyAny>>) -> R<()> {
         let mut next = self.inner.clone();
-        next.calibration = value
-            .filter(|v| !v.is_none())
-            .map(|v| from_py!(v, "calibration"))
-            .transpose()?;
+        next.calibration = section_from_py(value, "calibration")?;
         self.set_checked(next)
     }
 
     /// `[limits]` (host safety limits, complete) or None (from the actuator).
     #[getter]
     fn limits<'py>(&self, py: Python<'py>) -> R<Option<Bound<'py, PyAny>>> {
-        self.inner
-            .limits
-            .as_ref()
-            .map(|c| to_py(py, serde_json::to_string(c)))
-            .transpose()
+        section_to_py(py, &self.inner.limits)
     }
 
     #[setter]
     fn set_limits(&mut self, value: Option<&Bound<'_, PyAny>>) -> R<()> {
         let mut next = self.inner.clone();
-        next.limits = value
-            .filter(|v| !v.is_none())
-            .map(|v| from_py!(v, "limits"))
-            .transpose()?;
+        next.limits = section_from_py(value, "limits")?;
         self.set_checked(next)
     }
 
     /// `[homing]` (complete) or None (the defaults).
     #[getter]
     fn homing<'py>(&self, py: Python<'py>) -> R<Option<Bound<'py, PyAny>>> {
-        self.inner
-            .homing
-            .as_ref()
-            .map(|c| to_py(py, serde_json::to_string(c)))
-            .transpose()
+        section_to_py(py, &self.inner.homing)
     }
 
     #[setter]
     fn set_homing(&mut self, value: Option<&Bound<'_, PyAny>>) -> R<()> {
         let mut next = self.inner.clone();
-        next.homing = value
-            .filter(|v| !v.is_none())
-            .map(|v| from_py!(v, "homing"))
-            .transpose()?;
+        next.homing = section_from_py(value, "homing")?;
         self.set_checked(next)
     }
 
