@@ -9,13 +9,14 @@
 //! intended, and replace `GOLDEN` with the printed hash, saying why in the commit message.
 //! The hash is of x86_64 with the crate's `libm`; other targets may round differently.
 
-use vssea_core::control::Mode;
 use vssea_core::dynamics::SpringModel;
 use vssea_core::map::{BuildOptions, TorqueMap};
-use vssea_core::profile::Profile;
-use vssea_core::sensors::SensorOptions;
-use vssea_core::sim::{run, Scenario, CHANNELS};
+use vssea_core::sim::{run, CHANNELS};
 use vssea_core::ActuatorConfig;
+
+#[path = "common/busy.rs"]
+mod busy;
+use busy::busy_scenario;
 
 const GOLDEN_LOOP: u64 = 0xc6d5_cbaf_f688_f2a9;
 const GOLDEN_WITH_MAP: u64 = 0x80f5_2a5d_6da5_be01;
@@ -45,36 +46,9 @@ fn scenario_hash(with_map: bool) -> (u64, usize) {
         )
         .unwrap()
     });
-    let mut sc = Scenario::new(&cfg, Mode::LinkPosition, 0.4);
-    sc.reference = Profile::OneMinusCos {
-        offset: 0.0,
-        amplitude: 0.3,
-        frequency: 1.0,
-        start: 0.05,
-        cycles: f64::INFINITY,
-    };
-    sc.stiffness = Profile::Ramp {
-        start: 0.0,
-        end: 0.4,
-        from: 985.0,
-        to: 400.0,
-    };
-    sc.load = Profile::Sine {
-        offset: 1.0,
-        amplitude: 2.0,
-        frequency: 3.0,
-        phase: 0.5,
-        start: 0.1,
-        cycles: f64::INFINITY,
-    };
-    sc.sensors = SensorOptions {
-        angle_noise: 0.4,
-        current_noise: 0.02,
-        seed: 42,
-        ..SensorOptions::default()
-    };
-    if !with_map {
-        sc.plant.spring = SpringModel::SmallDeflection;
+    let mut sc = busy_scenario(&cfg, 0.4);
+    if with_map {
+        sc.plant.spring = SpringModel::Map;
     }
     let rec = run(&cfg, map.as_ref(), &sc).unwrap();
     assert_eq!(rec.data.len(), CHANNELS.len() * 400);

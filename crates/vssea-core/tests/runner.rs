@@ -24,8 +24,7 @@ use vssea_core::runner::{
     channel_index, run, simulated_backend, Pacing, RunOptions, StopReason, RUN_CHANNELS,
 };
 use vssea_core::safety::{SafetyFault, SafetyLimits};
-use vssea_core::sensors::SensorOptions;
-use vssea_core::sim::{self, Scenario};
+use vssea_core::sim;
 use vssea_core::ActuatorConfig;
 
 /// Channels both logs have, with the same meaning.
@@ -52,39 +51,9 @@ const SHARED: &[&str] = &[
     "i_m2_cmd",
 ];
 
-/// The golden-hash scenario: noise, both PIDs, a stiffness ramp, a load.
-fn busy_scenario(cfg: &ActuatorConfig, duration: f64) -> Scenario<'static> {
-    let mut sc = Scenario::new(cfg, Mode::LinkPosition, duration);
-    sc.reference = Profile::OneMinusCos {
-        offset: 0.0,
-        amplitude: 0.3,
-        frequency: 1.0,
-        start: 0.05,
-        cycles: f64::INFINITY,
-    };
-    sc.stiffness = Profile::Ramp {
-        start: 0.0,
-        end: 0.4,
-        from: 985.0,
-        to: 400.0,
-    };
-    sc.load = Profile::Sine {
-        offset: 1.0,
-        amplitude: 2.0,
-        frequency: 3.0,
-        phase: 0.5,
-        start: 0.1,
-        cycles: f64::INFINITY,
-    };
-    sc.sensors = SensorOptions {
-        angle_noise: 0.4,
-        current_noise: 0.02,
-        seed: 42,
-        ..SensorOptions::default()
-    };
-    sc.plant.spring = SpringModel::SmallDeflection;
-    sc
-}
+#[path = "common/busy.rs"]
+mod busy;
+use busy::busy_scenario;
 
 fn free_run() -> RunOptions {
     RunOptions {
