@@ -15,7 +15,7 @@
 //! 2-core machine can stall a thread for tens of ms) and a silence that trips the watchdog
 //! only gets more certain on a slower machine.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 use vssea_core::control::{Commands, Mode, Motor2Mode};
 use vssea_core::dynamics::SpringModel;
@@ -29,15 +29,7 @@ use vssea_core::ActuatorConfig;
 mod loopback;
 
 /// One at a time: each test runs an emulator in real time.
-use loopback::REAL_TIME;
-
-struct StopOnDrop<'a>(&'a AtomicBool);
-
-impl Drop for StopOnDrop<'_> {
-    fn drop(&mut self) {
-        self.0.store(true, Ordering::Relaxed);
-    }
-}
+use loopback::{StopOnDrop, REAL_TIME};
 
 fn world(cfg: &ActuatorConfig) -> Scenario<'static> {
     let mut sc = Scenario::new(cfg, Mode::GearPosition, 1.0);

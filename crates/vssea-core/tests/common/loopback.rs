@@ -60,7 +60,7 @@ pub struct Outcome {
 }
 
 /// Stops the emulator thread when dropped (also by a failed assertion).
-struct StopOnDrop<'a>(&'a AtomicBool);
+pub struct StopOnDrop<'a>(pub &'a AtomicBool);
 
 impl Drop for StopOnDrop<'_> {
     fn drop(&mut self) {
