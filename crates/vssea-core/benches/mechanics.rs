@@ -25,6 +25,19 @@ fn points(n: usize, seed: u64) -> Vec<f64> {
         .collect()
 }
 
+/// 4096 samples at 10 kHz of what the loop sees: a 0.5 Hz sweep of the rollers over the travel
+/// `[lo, hi]` (m) and a 2 Hz deflection swing of 0.35 rad.
+fn trajectory(lo: f64, hi: f64) -> Vec<(f64, f64)> {
+    (0..4096)
+        .map(|k| {
+            let t = k as f64 * 1e-4;
+            let w = core::f64::consts::TAU;
+            let x = lo + (hi - lo) * (0.5 + 0.45 * (w * 0.5 * t).sin());
+            (x, 0.35 * (w * 2.0 * t).sin())
+        })
+        .collect()
+}
+
 fn bench(c: &mut Criterion) {
     let cfg = ActuatorConfig::paper_prototype();
     let vsam = Vsam::new(&cfg).unwrap();
@@ -81,14 +94,7 @@ fn bench(c: &mut Criterion) {
     // What the loop does: 10 kHz samples of a slowly varying (x_r, q) (a 0.5 Hz stiffness sweep
     // and a 2 Hz deflection swing), so consecutive lookups mostly hit the same or a
     // neighbouring cell.
-    let traj: Vec<(f64, f64)> = (0..4096)
-        .map(|k| {
-            let t = k as f64 * 1e-4;
-            let w = core::f64::consts::TAU;
-            let x = lo + (hi - lo) * (0.5 + 0.45 * (w * 0.5 * t).sin());
-            (x, 0.35 * (w * 2.0 * t).sin())
-        })
-        .collect();
+    let traj = trajectory(lo, hi);
     c.bench_function("map/lookup trajectory (10 kHz, slowly varying)", |b| {
         b.iter(|| {
             i = (i + 1) & 4095;
@@ -140,14 +146,7 @@ fn fastest_chunk_report() {
         .zip(&v)
         .map(|(a, b)| (lo + (hi - lo) * a, 0.9 * b - 0.45))
         .collect();
-    let traj: Vec<(f64, f64)> = (0..4096)
-        .map(|k| {
-            let t = k as f64 * 1e-4;
-            let w = core::f64::consts::TAU;
-            let x = lo + (hi - lo) * (0.5 + 0.45 * (w * 0.5 * t).sin());
-            (x, 0.35 * (w * 2.0 * t).sin())
-        })
-        .collect();
+    let traj = trajectory(lo, hi);
     let fastest = |pts: &[(f64, f64)], f: &dyn Fn(f64, f64) -> f64| {
         let mut best = f64::INFINITY;
         for _ in 0..200 {
