@@ -103,24 +103,23 @@ def _wall(p: dict) -> dict:
     return {"angle": 0.0, "stiffness": p["wall_stiffness"], "damping": p["wall_damping"], "side": "above"}
 
 
-def _b9(sim: Simulator, p: dict) -> dict:
+def _load_step(mode: str, p: dict) -> dict:
+    """A held reference and stiffness with a load step (Figs. 9 and 10)."""
     return {
-        "mode": "gear_position",
+        "mode": mode,
         "duration": p["duration"],
         "reference": p["reference"],
         "stiffness": p["stiffness"],
         "load": profiles.step(p["load_time"], p["load"]),
     }
+
+
+def _b9(sim: Simulator, p: dict) -> dict:
+    return _load_step("gear_position", p)
 
 
 def _b10(sim: Simulator, p: dict) -> dict:
-    return {
-        "mode": "link_position",
-        "duration": p["duration"],
-        "reference": p["reference"],
-        "stiffness": p["stiffness"],
-        "load": profiles.step(p["load_time"], p["load"]),
-    }
+    return _load_step("link_position", p)
 
 
 def _b11(sim: Simulator, p: dict) -> dict:
