@@ -61,6 +61,22 @@ fn send(hw: &mut UdpHardware, i_m1: f64) {
     vssea_core::hardware::Hardware::write(hw, &Commands { i_m1, i_m2: 0.0 });
 }
 
+/// Send an enabling command (`hw` must be set enabled) until a sensor frame reports the device
+/// ENABLED (at most 2 s); returns whether it did. The first command the device takes is what
+/// the tests need; resending only ends once it has been taken.
+fn enable(hw: &mut UdpHardware, i_m1: f64) -> bool {
+    let end = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < end {
+        send(hw, i_m1);
+        if read_until(hw, Duration::from_millis(5), |st| {
+            st.contains(DeviceStatus::ENABLED)
+        }) {
+            return true;
+        }
+    }
+    false
+}
+
 #[test]
 fn a_new_host_address_starts_a_new_session_and_the_latch_stays() {
     let _serial = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -93,8 +109,10 @@ fn a_new_host_address_starts_a_new_session_and_the_latch_stays() {
             send(&mut a, 0.0);
         }
         assert!(read_until(&mut a, Duration::from_secs(2), |_| true));
+        // Enable (repeated until the device reports it: on a loaded machine one datagram can
+        // land while the device is not listening), then silence.
         a.set_enabled(true);
-        send(&mut a, 0.3);
+        assert!(enable(&mut a, 0.3), "the device never reported ENABLED");
         assert!(
             read_until(&mut a, Duration::from_secs(5), |st| st
                 .contains(DeviceStatus::WATCHDOG_TRIPPED)),
@@ -175,7 +193,7 @@ fn the_world_clock_waits_for_the_first_enabling_command() {
         assert_eq!(held.counts, first.counts, "the held world does not move");
         // One enabling command (zero current) starts the clock; the load then moves the link.
         h.set_enabled(true);
-        send(&mut h, 0.0);
+        assert!(enable(&mut h, 0.0), "the device never reported ENABLED");
         h.set_enabled(false);
         send(&mut h, 0.0);
         let end = Instant::now() + Duration::from_secs(5);
