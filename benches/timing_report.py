@@ -12,11 +12,15 @@ overrun, missed and stale counts of a run (default 60 s of fig11_stiff_slow, the
 ``period`` is the time between the starts of consecutive executed ticks (ideal 1 ms); ``lateness``
 the start after the deadline. Overrun: a tick that ended after the next deadline; missed: a
 deadline skipped (never caught up); stale: an executed tick without a new sample. The runner's
-overrun fault is off (``max_consecutive_overruns=0``) so every run lasts its whole duration, and
-the speed / encoder-jump limits are loosened as in ``tests/test_device_udp.py`` and ``link_lost``
-needs 50 stale readings in a row (the emulator's watchdog is 50 ms).
+overrun fault is off (``max_consecutive_overruns=0``) so every run lasts its whole duration,
+``link_lost`` needs 50 stale readings in a row (the emulator's watchdog is 50 ms, as in
+``tests/test_device_udp.py``), and the link-speed and encoder-jump limits are loosened beyond the
+defaults the tests keep, so that a stall is measured here rather than stopped.
 
-    python benches/timing_report.py [--seconds 60] [--paths sim,udp,driver,py-udp] [--json out.json]
+``--rt-priority N`` runs the runner's loop (and ``vssea emulate``'s, at N + 1) under SCHED_FIFO
+(docs/runner.md, "Scheduling"); each row says how it ran.
+
+    python benches/timing_report.py [--seconds 60] [--paths sim,udp,driver,py-udp] [--rt-priority N] [--json out.json]
 """
 
 from __future__ import annotations
@@ -37,8 +41,8 @@ from vssea import protocol as P
 EXPERIMENT = "fig11_stiff_slow"
 SPRING = "sdm"
 # Loosened so that a loaded machine's stalls are measured, not stopped: speed and encoder-jump
-# limits as in the tests, and 50 stale readings in a row (50 ms; the emulator's watchdog is
-# 50 ms too) before link_lost.
+# limits beyond the defaults (which the tests keep), and 50 stale readings in a row (50 ms; the
+# emulator's watchdog is 50 ms too) before link_lost, as in the tests.
 LIMITS = {"max_link_speed": 100.0, "max_encoder_jump": [10**7] * 3, "max_missed_reads": 50}
 
 
@@ -71,19 +75,21 @@ class LinkDriver:
         self.link.command((float(currents[0]), float(currents[1])), enable=bool(enable))
 
 
-def _emulator():
+def _emulator(rt_priority: int | None):
+    rt = [] if rt_priority is None else ["--rt-priority", str(min(99, rt_priority + 1))]
     p = subprocess.Popen(
         [sys.executable, "-m", "vssea.cli", "emulate", "--addr", "127.0.0.1:0", "--spring", SPRING]
-        + ["--experiment", EXPERIMENT, "--watchdog-ms", "50"],
+        + ["--experiment", EXPERIMENT, "--watchdog-ms", "50"]
+        + rt,
         stdout=subprocess.PIPE,
         text=True,
     )
     return p, p.stdout.readline().removeprefix("vssea emulator on ").strip()
 
 
-def _run(path: str, seconds: float) -> dict:
+def _run(path: str, seconds: float, rt_priority: int | None = None) -> dict:
     sim = vssea.Simulator(spring=SPRING)
-    opts = {"spring": SPRING, "limits": LIMITS, "max_consecutive_overruns": 0}
+    opts = {"spring": SPRING, "limits": LIMITS, "max_consecutive_overruns": 0, "realtime_priority": rt_priority}
     emu = None
     extra = {}
     try:
@@ -92,9 +98,9 @@ def _run(path: str, seconds: float) -> dict:
         elif path == "driver":
             dev = D.Device(D.simulated_driver(sim, experiment=EXPERIMENT), **opts)
         elif path in ("udp", "py-udp"):
-            emu, addr = _emulator()
+            emu, addr = _emulator(rt_priority)
             if path == "udp":
-                dev = D.connect(addr, limits=LIMITS, max_consecutive_overruns=0)
+                dev = D.connect(addr, limits=LIMITS, max_consecutive_overruns=0, realtime_priority=rt_priority)
             else:
                 drv = LinkDriver(addr)
                 dev = D.Device(drv, **opts)
@@ -121,6 +127,7 @@ def _run(path: str, seconds: float) -> dict:
         "missed": s["missed"],
         "overruns": s["overruns"],
         "stale_reads": s["stale_reads"],
+        "realtime": s["realtime"],
         "timing_s": {k: v for k, v in r.timing.items() if k != "text"},
         "link": r.link,
     }
@@ -135,7 +142,7 @@ def _row(res: dict) -> str:
     return (
         f"| {res['path']:7s} | {us(p['p50'])} | {us(p['p99'])} | {us(p['p99.9'])} | {us(p['max'])} | "
         f"{us(late['p99.9'])} | {res['overruns']:5d} | {res['missed']:5d} | {res['stale_reads']:5d} | "
-        f"{res['executed']:6d} | {res['stop']} |"
+        f"{res['executed']:6d} | {res['stop']} | {res['realtime']} |"
     )
 
 
@@ -143,15 +150,18 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="duration of each run, s (default 60)")
     ap.add_argument("--paths", default="sim,udp,driver,py-udp", help="comma-separated: sim, udp, driver, py-udp")
+    ap.add_argument("--rt-priority", type=int, default=None, help="SCHED_FIFO priority of the loops (1..98; default: normal)")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args()
     results = []
     for path in args.paths.split(","):
         print(f"running {path} for {args.seconds:g} s ...", file=sys.stderr, flush=True)
-        results.append(_run(path.strip(), args.seconds))
+        results.append(_run(path.strip(), args.seconds, args.rt_priority))
     print(f"{EXPERIMENT}, {args.seconds:g} s per path, 1 ms period; times in us")
-    print("| path    | period p50 | p99 | p99.9 | max | lateness p99.9 | overruns | missed | stale | executed | stop |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print(
+        "| path    | period p50 | p99 | p99.9 | max | lateness p99.9 | overruns | missed | stale | executed | stop | scheduling |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for res in results:
         print(_row(res))
     for res in results:

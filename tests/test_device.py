@@ -170,6 +170,22 @@ def test_bad_backend_and_fields_are_named():
         _hold(D.Device(Recorder(), limits={"max_deflection": -1.0}, real_time=False))
     with pytest.raises(vssea.ScenarioError, match=r"calibration.current_scale\[0\] = 0 is outside"):
         _hold(D.Device(Recorder(), calibration={"current_scale": [0.0, 1.0]}, real_time=False))
+    for p, shown in ((0, "0"), (100, "100"), (10**20, "100000000000000000000"), (2.5, "2.5")):
+        with pytest.raises(vssea.ScenarioError, match=rf"run.realtime_priority = {shown} is outside the allowed range \[1, 99\]"):
+            _hold(D.Device(Recorder(), realtime_priority=p, real_time=False))
+
+
+def test_realtime_priority_is_applied_or_refused_and_reported():
+    # SCHED_FIFO for the loop's thread where the OS allows it (root, CAP_SYS_NICE), otherwise a
+    # named refusal and a run at normal priority; either way the run completes and says how.
+    r = _hold(D.Device(Recorder(), realtime_priority=10, real_time=False))
+    assert r.completed and r.summary["realtime"] in ("fifo", "refused"), r.summary
+    if r.summary["realtime"] == "fifo":
+        assert r.summary["realtime_reason"] == "SCHED_FIFO priority 10"
+    else:
+        assert "refused" in r.summary["realtime_reason"]
+    r = _hold(D.Device(Recorder(), real_time=False))
+    assert r.summary["realtime"] == "not_requested"
 
 
 def test_telemetry_delivers_every_row_once_in_order():

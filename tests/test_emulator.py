@@ -57,6 +57,7 @@ def test_help_and_bad_arguments_are_one_line():
         (["--addr", "127.0.0.1:0", "--spring", "linear:-3"], "linear:K"),
         (["--addr", "127.0.0.1:0", "--experiment", "fig99"], "unknown experiment 'fig99'"),
         (["--addr", "127.0.0.1:0", "--seconds", "-1"], "emulator.seconds = -1"),
+        (["--addr", "127.0.0.1:0", "--rt-priority", "0"], "emulator.realtime_priority = 0 is outside the allowed range [1, 99]"),
     ):
         r = cli("emulate", *args)
         assert r.returncode == 2, (args, r.stdout, r.stderr)
@@ -70,6 +71,14 @@ def test_seconds_ends_by_itself_with_counters():
     first, last = r.stdout.strip().splitlines()
     assert first.startswith("vssea emulator on 127.0.0.1:")
     assert "300 periods" in last and "missed 300" in last  # no host: every period without a command
+    assert "scheduling" not in last  # no real-time priority asked for
+
+
+def test_rt_priority_is_applied_or_refused_and_said():
+    r = cli("emulate", "--addr", "127.0.0.1:0", "--seconds", "0.2", "--spring", "sdm", "--rt-priority", "30")
+    assert r.returncode == 0, r.stderr
+    last = r.stdout.strip().splitlines()[-1]
+    assert "200 periods" in last and ("scheduling: SCHED_FIFO priority 30" in last or "refused" in last), last
 
 
 def test_watchdog_zeroes_within_timeout_latches_and_resets():

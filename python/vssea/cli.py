@@ -149,7 +149,7 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
                 flush=True,
             )
 
-    options = {"log_dir": args.out, "telemetry": None if args.quiet else progress}
+    options = {"log_dir": args.out, "telemetry": None if args.quiet else progress, "realtime_priority": args.rt_priority}
     dev = _device(args, cfg, **options)
     kwargs = E.run_kwargs(dev, exp, params)
 
@@ -169,6 +169,8 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
     run = r.to_run(dev.config, experiment=exp.name, mode=mode, variant=variant, params=params)
     data, side = run.save(base)
     print(f"{r!r}\n- stop: {r.summary['stop_reason']}\n- data: {data}\n- metadata: {side}")
+    if r.summary.get("realtime") != "not_requested":
+        print(f"- scheduling: {r.summary['realtime_reason']}")
     for f in r.faults:
         if f.kind != "control":
             print(f"- fault at tick {f.tick} ({f.t:.3f} s): {f.name}: {f.reason}")
@@ -350,6 +352,7 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         command_faults=dict(faults, seed=args.fault_seed + 1) if args.faults_on in ("commands", "both") else None,
         encoder_offset=args.encoder_offset,
         hold_until_enabled=args.hold,
+        realtime_priority=args.rt_priority,
     )
     print(f"vssea emulator on {emu.address}", flush=True)
     # SIGTERM and Ctrl-C both end the run at a period boundary; the counters are printed.
@@ -385,9 +388,10 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         if any(v for k, v in c.items() if k != "frames"):
             injected += f"; injected into {side}: " + ", ".join(f"{k} {v}" for k, v in c.items())
     world = f"world clock held {r.get('held_periods', 0)} periods; " if emu.hold_until_enabled else ""
+    sched = f"; scheduling: {r['realtime_reason']}" if r.get("realtime", "not_requested") != "not_requested" else ""
     print(
         f"vssea emulator: {r.get('periods', 0)} periods; {stats}; {wd}; {world}sessions {r.get('sessions', 0)}; "
-        f"applied currents {r.get('applied', [0.0, 0.0])} A{injected}",
+        f"applied currents {r.get('applied', [0.0, 0.0])} A{injected}{sched}",
         flush=True,
     )
     if r.get("error"):
@@ -448,6 +452,14 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--timeout-ms", type=float, default=None, help="with --device ADDR: the host's read timeout per tick, ms (default 0.8)"
     )
+    r.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --device: run the loop under SCHED_FIFO at priority N (1..99; needs CAP_SYS_NICE, else it runs at "
+        "normal priority and says so)",
+    )
     r.add_argument("--quiet", action="store_true", help="with --device: no progress lines")
     r.set_defaults(func=_cmd_run)
 
@@ -502,6 +514,14 @@ def _parser() -> argparse.ArgumentParser:
     em.add_argument("--watchdog-ms", type=float, default=5.0, help="device watchdog timeout, ms (default 5)")
     em.add_argument(
         "--command-window-ms", type=float, default=0.5, help="how long the device waits for each command, ms (default 0.5)"
+    )
+    em.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run the device loop under SCHED_FIFO at priority N (1..99; needs CAP_SYS_NICE, else normal priority, "
+        "said in the exit line)",
     )
     em.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
     em.add_argument(

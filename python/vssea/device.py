@@ -147,6 +147,10 @@ class Emulator:
       enabling command, so the host's first tick is the world's tick 0 and a time-dependent load
       (fig10's step) lines up with :meth:`Simulator.run_spec`; default: on when ``experiment`` or
       ``spec`` gives the world, off for the actuator at rest.
+    - ``realtime_priority``: run the emulator's loop thread under ``SCHED_FIFO`` at this priority
+      (1 .. 99), as a device's firmware loop would run; refused without the privilege
+      (``CAP_SYS_NICE``), which :meth:`result` reports (``"realtime"``, ``"realtime_reason"``).
+      Default None: normal scheduling.
     """
 
     def __init__(
@@ -163,6 +167,7 @@ class Emulator:
         command_faults: Mapping | None = None,
         encoder_offset: tuple[int, int, int] | None = None,
         hold_until_enabled: bool | None = None,
+        realtime_priority: int | None = None,
     ) -> None:
         sim = simulator if simulator is not None else Simulator()
         if hold_until_enabled is None:
@@ -184,6 +189,7 @@ class Emulator:
             dict(command_faults) if command_faults else None,
             _offset(encoder_offset),
             bool(hold_until_enabled),
+            realtime_priority,
         )
         self.world = world
         self.hold_until_enabled = bool(hold_until_enabled)
@@ -526,6 +532,11 @@ class Device(Simulator):
     - ``real_time``: pace on absolute 1 ms deadlines (default); False: free-run (virtual time,
       ``"sim"`` backend only makes sense).
     - ``max_consecutive_overruns``: overrun-or-missed ticks in a row that fault (0: never; default 10).
+    - ``realtime_priority``: run the loop's thread under ``SCHED_FIFO`` at this priority (1 .. 99)
+      so the OS cannot delay it by whole periods for other work (see docs/runner.md); refused
+      without the privilege (``CAP_SYS_NICE``), and then the run goes on at normal priority. The
+      result's ``summary["realtime"]`` (``fifo``, ``refused``, ``not_requested``) and
+      ``summary["realtime_reason"]`` say how it ran. Default None: normal scheduling.
     - ``telemetry``: default callback for :meth:`run_spec` (see there); ``telemetry_interval`` s.
     - ``log_dir``: where logs of interrupted or aborted runs are saved (default: a
       ``vssea-device-logs`` folder in the temp directory).
@@ -545,6 +556,7 @@ class Device(Simulator):
         real_time: bool = True,
         spin_us: float = 100.0,
         max_consecutive_overruns: int = 10,
+        realtime_priority: int | None = None,
         telemetry: Callable[[TelemetryBlock], object] | None = None,
         telemetry_interval: float = 0.05,
         log_dir: str | os.PathLike | None = None,
@@ -572,6 +584,7 @@ class Device(Simulator):
         self.real_time = bool(real_time)
         self.spin_us = float(spin_us)
         self.max_consecutive_overruns = int(max_consecutive_overruns)
+        self.realtime_priority = realtime_priority
         self.telemetry = telemetry
         self.telemetry_interval = float(telemetry_interval)
         self.log_dir = os.fspath(log_dir) if log_dir is not None else os.path.join(tempfile.gettempdir(), "vssea-device-logs")
@@ -663,6 +676,7 @@ class Device(Simulator):
             observer,
             self.telemetry_interval,
             _stop,
+            self.realtime_priority,
         )
         rows = summary["rows"]
         data = data[:, :rows]

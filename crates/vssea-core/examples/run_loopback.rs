@@ -5,8 +5,10 @@
 //! emulated actuator the largest difference from the pure simulation.
 //!
 //! ```text
-//! cargo run --release -p vssea-core --example run_loopback -- [SECONDS] [--addr IP:PORT] [--in-process] [--watchdog-us N]
+//! cargo run --release -p vssea-core --example run_loopback -- [SECONDS] [--addr IP:PORT] [--in-process] [--watchdog-us N] [--rt-priority N]
 //! ```
+//! `--rt-priority N` runs the runner's thread (and the in-thread emulator's, at N + 1) under
+//! SCHED_FIFO (docs/runner.md, "Scheduling"); the report says whether the OS allowed it.
 //! `--watchdog-us` sets the in-thread emulator's watchdog (default 5000). `--tolerant` runs the
 //! whole duration on a loaded machine: no overrun fault, link loss after 50 stale readings, a
 //! 100 ms watchdog (the defaults stop safely at the first long stall, as they should).
@@ -43,6 +45,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .and_then(|i| args.get(i + 1))
         .map_or(Ok(vssea_core::protocol::DEFAULT_WATCHDOG_US), |s| s.parse())?;
 
+    let rt_priority: Option<u8> = args
+        .iter()
+        .position(|a| a == "--rt-priority")
+        .and_then(|i| args.get(i + 1))
+        .map(|s| s.parse())
+        .transpose()?;
+
     let cfg = ActuatorConfig::paper_prototype();
     let mut sc = Scenario::new(&cfg, Mode::LinkPosition, seconds);
     sc.plant.spring = SpringModel::SmallDeflection;
@@ -57,7 +66,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // --tolerant: measure a whole run on a loaded machine (no overrun fault, link loss after
     // 50 stale readings, a 100 ms device watchdog) instead of stopping safely at the first stall.
     let tolerant = args.iter().any(|a| a == "--tolerant");
-    let mut opts = RunOptions::default();
+    let mut opts = RunOptions {
+        realtime_priority: rt_priority,
+        ..RunOptions::default()
+    };
     if tolerant {
         let mut limits = vssea_core::safety::SafetyLimits::from_config(&cfg, sc.dt)?;
         limits.max_missed_reads = 50;
@@ -89,6 +101,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let device = simulated_backend(&cfg, None, &sc)?;
                 let emu_opts = EmulatorOptions {
                     watchdog_timeout_us,
+                    realtime_priority: rt_priority.map(|p| p.saturating_add(1).min(99)),
                     ..EmulatorOptions::default()
                 };
                 let mut emu = Emulator::bind(device, "127.0.0.1:0", emu_opts)?;
@@ -110,6 +123,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "{} rows ({} executed + {} missed) in {:.3?}: {}",
         s.rows, s.executed, s.missed, s.elapsed, s.stop
     );
+    println!("scheduling: {}", s.realtime);
     print!("{}", TimingReport::of(&log));
     if s.rows > 0 {
         let want = sim::run(&cfg, None, &sc)?;

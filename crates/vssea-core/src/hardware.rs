@@ -178,7 +178,9 @@ pub trait Backend {
     /// When the sample for the first tick arrived, if the backend has its own clock (a
     /// device that sends on its own period). The runner then schedules tick `k` at
     /// `epoch - lead + k dt`, so that each read starts just before the device's frame
-    /// arrives. Default `None`: the runner's clock starts after `prepare`.
+    /// arrives. The runner reads it again every tick, so a backend may refine it as frames
+    /// arrive (the UDP link follows the device's clock that way). Default `None`: the
+    /// runner's clock starts after `prepare`.
     #[cfg(feature = "std")]
     fn epoch(&self) -> Option<std::time::Instant> {
         None

@@ -37,6 +37,8 @@ pub mod map_io;
 pub mod profile;
 pub mod protocol;
 #[cfg(feature = "std")]
+pub mod realtime;
+#[cfg(feature = "std")]
 pub mod runner;
 pub mod safety;
 pub mod sensors;

@@ -8,7 +8,10 @@
 //! Tick `k` is due at `start + k * dt` (absolute deadlines: lateness never accumulates into
 //! drift). `start` is when `prepare` returns, or, for a backend with its own clock (the UDP
 //! device: [`Backend::epoch`]), [`RunOptions::lead`] before its first frame arrived, so each
-//! tick starts just before the device's frame and answers inside its command window. With [`Pacing::RealTime`] the thread sleeps until `spin` before the deadline, then
+//! tick starts just before the device's frame and answers inside its command window; the
+//! epoch is read again every tick, so the schedule follows the device's clock as the backend
+//! re-estimates it (a device's crystal drifts against the host's by tens of ppm: 3 ms in a
+//! minute at 50 ppm, three periods). With [`Pacing::RealTime`] the thread sleeps until `spin` before the deadline, then
 //! spins until it (a sleep overshoots by tens of µs; the spin takes the rest). Each tick then
 //! runs `sample -> safety check -> controller -> safety check -> apply`, timestamps each part,
 //! writes one row of [`RUN_CHANNELS`] into the caller's buffer (channel-major, like
@@ -49,6 +52,7 @@ use crate::control::{ActuatorController, Commands, ControlReport, References};
 use crate::fault::{check, SetupError};
 use crate::hardware::{Backend, BackendError, Reading, SimulatedHardware};
 use crate::map::MapView;
+use crate::realtime::{self, RealtimeGuard, RealtimeStatus};
 use crate::safety::{SafetyFault, SafetyLimits, SafetyMonitor};
 use crate::sim::Scenario;
 use core::fmt;
@@ -86,6 +90,11 @@ pub struct RunOptions {
     /// in 20 µs sleeps, which overshoot on a loaded machine; spinning instead starves an
     /// emulator on the same cores).
     pub lead: Duration,
+    /// Run the loop's thread (the caller's) under `SCHED_FIFO` at this priority
+    /// ([`realtime::PRIORITY_RANGE`]), its previous policy restored at the end; `None`
+    /// (default): the OS's normal policy. Without the privilege the run goes on at normal
+    /// priority; [`RunSummary::realtime`] says which it was.
+    pub realtime_priority: Option<u8>,
 }
 
 impl Default for RunOptions {
@@ -96,6 +105,7 @@ impl Default for RunOptions {
             limits: None,
             max_consecutive_overruns: 10,
             lead: Duration::from_micros(200),
+            realtime_priority: None,
         }
     }
 }
@@ -161,6 +171,8 @@ pub struct RunSummary {
     pub stop_tick: Option<u64>,
     /// Wall time from the first deadline to the end of the last tick.
     pub elapsed: Duration,
+    /// How the loop's thread was scheduled ([`RunOptions::realtime_priority`]).
+    pub realtime: RealtimeStatus,
 }
 
 macro_rules! run_channels {
@@ -431,6 +443,15 @@ pub fn run_into<B: Backend + ?Sized>(
     };
     let mut monitor = SafetyMonitor::new(&limits)?;
     check("run.spin", secs(opts.spin), 0.0, sc.dt)?;
+    if let Some(p) = opts.realtime_priority {
+        let (lo, hi) = realtime::PRIORITY_RANGE;
+        check(
+            "run.realtime_priority",
+            f64::from(p),
+            f64::from(lo),
+            f64::from(hi),
+        )?;
+    }
     let dt = sc.dt;
     let period_ns = (dt * 1e9).round() as u64;
     let real_time = opts.pacing == Pacing::RealTime;
@@ -445,18 +466,27 @@ pub fn run_into<B: Backend + ?Sized>(
         fault: None,
         stop_tick: None,
         elapsed: Duration::ZERO,
+        realtime: RealtimeStatus::NotRequested,
     };
+    // Before the backend's prepare (the UDP link times the device's frames there).
+    let rt = RealtimeGuard::request(opts.realtime_priority);
+    summary.realtime = rt.status();
     let guard = SafeStop(backend);
     if let Err(e) = guard.0.prepare() {
         summary.stop = StopReason::Backend(e);
         return Ok(summary);
     }
-    let start = match guard.0.epoch() {
-        // Tick k is due `lead` before the device's k-th frame arrives.
-        Some(epoch) if real_time => epoch.checked_sub(opts.lead).unwrap_or(epoch),
+    // Tick k is due `lead` before the device's k-th frame arrives; the device's clock is
+    // followed as the backend re-estimates it (`Backend::epoch`, read every tick).
+    let lead_from = |epoch: Instant| epoch.checked_sub(opts.lead).unwrap_or(epoch);
+    let mut start = match guard.0.epoch() {
+        Some(epoch) if real_time => lead_from(epoch),
         _ => Instant::now(),
     };
-    let deadline = |k: u64| start + Duration::from_nanos(period_ns.saturating_mul(k));
+    // `t_start` and `elapsed` count from the first schedule.
+    let origin = start;
+    let deadline =
+        |start: Instant, k: u64| start + Duration::from_nanos(period_ns.saturating_mul(k));
     let mut prev_start: Option<Instant> = None;
     let mut late_in_row = 0u32;
     let mut stale_in_row = 0u32;
@@ -468,7 +498,10 @@ pub fn run_into<B: Backend + ?Sized>(
             break;
         }
         if real_time {
-            let due = deadline(k);
+            if let Some(epoch) = guard.0.epoch() {
+                start = lead_from(epoch);
+            }
+            let due = deadline(start, k);
             let now = Instant::now();
             if due > now + opts.spin {
                 std::thread::sleep(due - now - opts.spin);
@@ -477,7 +510,8 @@ pub fn run_into<B: Backend + ?Sized>(
                 std::hint::spin_loop();
             }
             // Skip (never burst) the deadlines whose whole period has passed.
-            let slot = ((Instant::now() - start).as_nanos() / u128::from(period_ns)) as u64;
+            let slot = (Instant::now().saturating_duration_since(start).as_nanos()
+                / u128::from(period_ns)) as u64;
             let mut quit = false;
             while k < slot && (k as usize) < n {
                 summary.missed += 1;
@@ -512,10 +546,10 @@ pub fn run_into<B: Backend + ?Sized>(
         let mut row = TickRow {
             tick: k as f64,
             t: k as f64 * dt,
-            t_start: secs(t0 - start),
+            t_start: secs(t0.saturating_duration_since(origin)),
             period: prev_start.map_or(f64::NAN, |p| secs(t0 - p)),
             lateness: if real_time {
-                secs(t0.saturating_duration_since(deadline(k)))
+                secs(t0.saturating_duration_since(deadline(start, k)))
             } else {
                 f64::NAN
             },
@@ -598,7 +632,7 @@ pub fn run_into<B: Backend + ?Sized>(
         }
         let t3 = Instant::now();
         row.write_io = secs(t3 - t2);
-        let overrun = real_time && t3 > deadline(k + 1);
+        let overrun = real_time && t3 > deadline(start, k + 1);
         row.overrun = f64::from(u8::from(overrun));
         if overrun {
             summary.overruns += 1;
@@ -611,7 +645,7 @@ pub fn run_into<B: Backend + ?Sized>(
         row.safety_fault = f64::from(fault.map_or(0, |f| f.code()));
         store(out, n, k as usize, &row);
         summary.rows += 1;
-        summary.elapsed = t3 - start;
+        summary.elapsed = t3.saturating_duration_since(origin);
         let keep_going = observer(&row);
         if let Some(f) = fault {
             summary.stop = StopReason::Fault(f);
@@ -631,9 +665,10 @@ pub fn run_into<B: Backend + ?Sized>(
         k += 1;
     }
     if summary.elapsed.is_zero() {
-        summary.elapsed = start.elapsed();
+        summary.elapsed = origin.elapsed();
     }
     drop(guard);
+    drop(rt);
     Ok(summary)
 }
 

@@ -44,6 +44,7 @@ use crate::protocol::{
     decode, encode, CommandFlags, CommandFrame, DeviceStatus, FrameError, Message, Payload,
     SensorDecoder, SensorFrame, Watchdog, CURRENT_BOUND, DEFAULT_WATCHDOG_US, MAX_FRAME_LEN,
 };
+use crate::realtime::{RealtimeGuard, RealtimeStatus};
 use crate::sensors::Sensors;
 use std::collections::VecDeque;
 use std::io;
@@ -73,6 +74,11 @@ pub struct LinkStats {
     pub send_errors: u64,
     /// Host: valid fresh sensor frames skipped because a newer one was already waiting.
     pub superseded: u64,
+    /// Host: schedule corrections toward the device's clock, earlier (a frame came before
+    /// its estimated due time) and later (a window of late frames); see `Backend::epoch`.
+    pub phase_earlier: u64,
+    /// Host: see `phase_earlier`.
+    pub phase_later: u64,
 }
 
 impl LinkStats {
@@ -138,6 +144,10 @@ pub struct EmulatorOptions {
     /// is the world's tick 0, as in `sim::run_into`. Counted in [`Emulator::held_periods`].
     /// Default false (the world runs from the first period).
     pub hold_until_enabled: bool,
+    /// Run [`Emulator::run`]'s thread under `SCHED_FIFO` at this priority
+    /// ([`realtime::PRIORITY_RANGE`](crate::realtime::PRIORITY_RANGE)), as a device's firmware
+    /// loop would be; `None` (default): normal scheduling. [`Emulator::realtime`] says which.
+    pub realtime_priority: Option<u8>,
 }
 
 impl Default for EmulatorOptions {
@@ -149,6 +159,7 @@ impl Default for EmulatorOptions {
             sensor_faults: LinkFaults::default(),
             command_faults: LinkFaults::default(),
             hold_until_enabled: false,
+            realtime_priority: None,
         }
     }
 }
@@ -336,6 +347,7 @@ pub struct Emulator<H> {
     trip_period: Option<u64>,
     world_ticks: u64,
     held_periods: u64,
+    realtime: RealtimeStatus,
 }
 
 /// When the device watchdog tripped, in device periods and device time.
@@ -370,6 +382,15 @@ impl<H: Hardware> Emulator<H> {
                 io::Error::new(io::ErrorKind::InvalidInput, std::format!("{name}: {e}"))
             })?;
         }
+        if let Some(p) = opts.realtime_priority {
+            let (lo, hi) = crate::realtime::PRIORITY_RANGE;
+            if !(lo..=hi).contains(&p) {
+                return Err(io::Error::new(
+                    io::ErrorKind::InvalidInput,
+                    std::format!("emulator.realtime_priority = {p} is outside the allowed range [{lo}, {hi}]"),
+                ));
+            }
+        }
         let socket = UdpSocket::bind(addr)?;
         socket.set_nonblocking(true)?;
         Ok(Emulator {
@@ -393,7 +414,13 @@ impl<H: Hardware> Emulator<H> {
             trip_period: None,
             world_ticks: 0,
             held_periods: 0,
+            realtime: RealtimeStatus::NotRequested,
         })
+    }
+
+    /// How the last [`Emulator::run`] was scheduled ([`EmulatorOptions::realtime_priority`]).
+    pub fn realtime(&self) -> RealtimeStatus {
+        self.realtime
     }
 
     /// Faults injected so far: `(sensor frames sent, datagrams received)`.
@@ -598,6 +625,8 @@ impl<H: Hardware> Emulator<H> {
     /// Run until `stop` is set or `ticks` periods have passed (`None`: no limit); returns
     /// the periods run. Period `k` starts at `start + k * period` (absolute deadlines).
     pub fn run(&mut self, ticks: Option<u64>, stop: &AtomicBool) -> io::Result<u64> {
+        let rt = RealtimeGuard::request(self.opts.realtime_priority);
+        self.realtime = rt.status();
         let start = Instant::now();
         let mut k = 0u64;
         while !stop.load(Ordering::Relaxed) && ticks.is_none_or(|n| k < n) {
@@ -705,6 +734,12 @@ pub struct UdpHardware {
     tick: u64,
     fresh: bool,
     epoch: Option<Instant>,
+    /// The device sequence number of the frame due at `epoch` (tick 0's).
+    epoch_seq: u32,
+    /// Smallest arrival offset (after its due time) in the current phase window, and the
+    /// frames seen in it.
+    window_min: Option<Duration>,
+    window_frames: u32,
     period: Duration,
     stats: LinkStats,
     t0: Instant,
@@ -712,6 +747,18 @@ pub struct UdpHardware {
 
 /// Sensor frames [`Backend::prepare`] watches to find the device's phase.
 pub const PHASE_FRAMES: usize = 50;
+
+/// Frames per phase-tracking window during a run (see [`UdpHardware`]'s `epoch`): 1 s at
+/// 1 ms, long enough that a loaded stretch (every frame read late) rarely fills a window.
+pub const PHASE_WINDOW: u32 = 1000;
+
+/// A window whose earliest frame came more than this after its due time moves the schedule
+/// later (the device's clock is slower than estimated); less is the reads' polling.
+pub const PHASE_SLACK: Duration = Duration::from_micros(100);
+
+/// At most this much later per window (100 ppm at 1000 frames of 1 ms, a crystal's
+/// tolerance), so a loaded window cannot drag the schedule far.
+pub const PHASE_MAX_STEP: Duration = Duration::from_micros(100);
 
 /// How long [`Backend::prepare`] waits for the device's first frame.
 pub const PREPARE_TIMEOUT: Duration = Duration::from_secs(2);
@@ -748,6 +795,9 @@ impl UdpHardware {
             tick: 0,
             fresh: false,
             epoch: None,
+            epoch_seq: 0,
+            window_min: None,
+            window_frames: 0,
             period: Duration::from_millis(1),
             stats: LinkStats::default(),
             t0: Instant::now(),
@@ -824,6 +874,40 @@ impl UdpHardware {
         self.period = period;
     }
 
+    /// Follow the device's clock with the frame `seq` taken at `at` (see
+    /// [`Backend::epoch`] for this backend): a frame that came before its due time moves the
+    /// schedule earlier at once (a frame cannot arrive before it is sent: the estimate was
+    /// late); a window of [`PHASE_WINDOW`] frames that all came more than [`PHASE_SLACK`]
+    /// after theirs moves it later by at most [`PHASE_MAX_STEP`].
+    fn track_phase(&mut self, seq: u32, at: Instant) {
+        let Some(epoch) = self.epoch else { return };
+        let index = i64::from(seq.wrapping_sub(self.epoch_seq) as i32);
+        let step = Duration::from_nanos(self.period.as_nanos() as u64 * index.unsigned_abs());
+        let due = if index >= 0 {
+            epoch + step
+        } else {
+            epoch.checked_sub(step).unwrap_or(epoch)
+        };
+        if at < due {
+            self.epoch = Some(epoch - (due - at));
+            self.stats.phase_earlier += 1;
+            self.window_min = None;
+            self.window_frames = 0;
+            return;
+        }
+        let off = at - due;
+        self.window_min = Some(self.window_min.map_or(off, |m| m.min(off)));
+        self.window_frames += 1;
+        if self.window_frames >= PHASE_WINDOW {
+            let m = self.window_min.take().unwrap_or_default();
+            self.window_frames = 0;
+            if m > PHASE_SLACK {
+                self.epoch = Some(epoch + (m - PHASE_SLACK).min(PHASE_MAX_STEP));
+                self.stats.phase_later += 1;
+            }
+        }
+    }
+
     /// Take one datagram as a sensor frame if it is newer than the last; returns whether it was.
     fn take(&mut self, bytes: &[u8]) -> Option<SensorFrame> {
         match decode(bytes) {
@@ -896,6 +980,9 @@ impl Hardware for UdpHardware {
                 };
                 let tick = self.last.tick + step;
                 self.last = self.decoder.sample(tick, &f);
+                if let Some(seq) = self.last_device_seq {
+                    self.track_phase(seq, Instant::now());
+                }
                 self.last
             }
             None => {
@@ -987,9 +1074,15 @@ impl Backend for UdpHardware {
         };
         let next = u64::from(last_seq.wrapping_sub(s0)) + 1;
         self.epoch = Some(b + Duration::from_nanos(period_ns.saturating_mul(next)));
+        self.epoch_seq = last_seq.wrapping_add(1);
+        self.window_min = None;
+        self.window_frames = 0;
         Ok(())
     }
 
+    /// When tick 0's frame was due, as estimated in `prepare` and refined by every fresh
+    /// frame since (`track_phase`): the device's clock, followed (counted in
+    /// [`LinkStats::phase_earlier`] / [`LinkStats::phase_later`]).
     fn epoch(&self) -> Option<Instant> {
         self.epoch
     }
@@ -1102,5 +1195,92 @@ mod tests {
         let dropped = emu.stats().dropped;
         assert!(!emu.handle(&f[..n], b));
         assert_eq!(emu.stats().dropped, dropped + 1);
+    }
+
+    /// A host link with its schedule estimated at `epoch` for frame `seq0` (no device: the
+    /// phase tracker is fed synthetic arrivals).
+    fn host_at(epoch: Instant, seq0: u32) -> UdpHardware {
+        let cfg = ActuatorConfig::paper_prototype();
+        let cal = crate::protocol::Calibration::from_config(&cfg).unwrap();
+        let dec = SensorDecoder::new(&cfg, &cal, 50.0, 1e-3).unwrap();
+        let sink = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut hw =
+            UdpHardware::connect(sink.local_addr().unwrap(), dec, Duration::from_micros(800))
+                .unwrap();
+        hw.epoch = Some(epoch);
+        hw.epoch_seq = seq0;
+        hw
+    }
+
+    fn us(n: u64) -> Duration {
+        Duration::from_micros(n)
+    }
+
+    #[test]
+    fn a_frame_before_its_due_time_moves_the_schedule_earlier_at_once() {
+        let t = Instant::now();
+        let mut hw = host_at(t + us(10_000), 100);
+        // Frame 105 is due at t + 15 ms; it came 300 us before.
+        hw.track_phase(105, t + us(15_000) - us(300));
+        assert_eq!(hw.epoch(), Some(t + us(10_000) - us(300)));
+        assert_eq!(hw.stats().phase_earlier, 1);
+        // On time from then on: nothing moves (and less than PHASE_SLACK late never does).
+        for i in 0..(3 * PHASE_WINDOW) {
+            let seq = 106 + i;
+            hw.track_phase(
+                seq,
+                t + us(9_700) + us(1000 * u64::from(seq - 100)) + us(40),
+            );
+        }
+        assert_eq!(hw.epoch(), Some(t + us(9_700)));
+        assert_eq!(hw.stats().phase_later, 0);
+    }
+
+    #[test]
+    fn a_slower_device_clock_is_followed_in_bounded_steps() {
+        // The device's period is 1 ms + 1 us (1000 ppm slow): frame i arrives i us later than
+        // the host's 1 ms schedule says; after a window whose earliest frame is more than
+        // PHASE_SLACK late, the schedule moves later by at most PHASE_MAX_STEP.
+        let t = Instant::now();
+        let mut hw = host_at(t, 0);
+        let mut moved = std::vec::Vec::new();
+        for i in 0..(10 * PHASE_WINDOW) {
+            let before = hw.epoch().unwrap();
+            hw.track_phase(i, t + us(1001 * u64::from(i)));
+            let after = hw.epoch().unwrap();
+            assert!(after >= before && after - before <= PHASE_MAX_STEP);
+            if after != before {
+                moved.push(i);
+            }
+        }
+        // The first window's earliest frame is frame 0, on time: no move. From the second on,
+        // the earliest frame of each window is more than PHASE_SLACK late (the drift is
+        // 1 ms per window), so each window's end moves the schedule by the bounded step.
+        assert_eq!(hw.stats().phase_earlier, 0);
+        assert_eq!(
+            moved,
+            (1..10)
+                .map(|w| (w + 1) * PHASE_WINDOW - 1)
+                .collect::<std::vec::Vec<_>>()
+        );
+        assert_eq!(hw.epoch(), Some(t + 9 * PHASE_MAX_STEP));
+    }
+
+    #[test]
+    fn one_punctual_frame_in_a_window_keeps_the_schedule() {
+        // A loaded window (every frame 400 us late) with one on-time frame: its minimum is the
+        // on-time frame, so the schedule stays; a window all late moves it by PHASE_MAX_STEP.
+        let t = Instant::now();
+        let mut hw = host_at(t, 0);
+        for i in 0..PHASE_WINDOW {
+            let late = if i == 77 { 0 } else { 400 };
+            hw.track_phase(i, t + us(1000 * u64::from(i) + late));
+        }
+        assert_eq!(hw.epoch(), Some(t));
+        for i in PHASE_WINDOW..(2 * PHASE_WINDOW) {
+            hw.track_phase(i, t + us(1000 * u64::from(i) + 400));
+        }
+        assert_eq!(hw.epoch(), Some(t + PHASE_MAX_STEP));
+        assert_eq!(hw.stats().phase_later, 1);
     }
 }

@@ -34,6 +34,7 @@ use vssea_core::protocol::{
     self, Calibration, CommandFlags, CommandFrame, DeviceStatus, FrameError, Message, MsgType,
     Payload, SensorDecoder, SensorFrame, MAX_FRAME_LEN,
 };
+use vssea_core::realtime::{self, RealtimeStatus};
 use vssea_core::runner::{
     self, Pacing, RunLog, RunOptions, StopReason, TickRow, TimingReport, RUN_CHANNELS,
     RUN_CHANNEL_COUNT,
@@ -223,6 +224,8 @@ struct EmulatorEnd {
     held_periods: u64,
     /// Host sessions (sender addresses in turn).
     sessions: u64,
+    /// How the emulator's loop thread was scheduled.
+    realtime: RealtimeStatus,
 }
 
 fn fault_counts<'py>(py: Python<'py>, c: &FaultCounts) -> PyResult<Bound<'py, PyDict>> {
@@ -289,6 +292,8 @@ fn stats_dict<'py>(py: Python<'py>, s: &LinkStats) -> PyResult<Bound<'py, PyDict
     d.set_item("missed", s.missed)?;
     d.set_item("send_errors", s.send_errors)?;
     d.set_item("superseded", s.superseded)?;
+    d.set_item("phase_earlier", s.phase_earlier)?;
+    d.set_item("phase_later", s.phase_later)?;
     Ok(d)
 }
 
@@ -352,6 +357,7 @@ fn emulator_thread(
         world_ticks: emu.world_ticks(),
         held_periods: emu.held_periods(),
         sessions: emu.sessions(),
+        realtime: emu.realtime(),
     })
 }
 
@@ -380,9 +386,11 @@ impl EmulatorHandle {
     /// counts the device sends, as an incremental encoder counts from where it was powered up,
     /// so the host must calibrate (`SimulatedHardware::with_encoder_offset`).
     /// `hold_until_enabled`: the world (plant, load clock) is not stepped until the first
-    /// enabling command (`EmulatorOptions::hold_until_enabled`).
+    /// enabling command (`EmulatorOptions::hold_until_enabled`). `realtime_priority`: run the
+    /// emulator's thread under SCHED_FIFO at this priority (1 ..= 99; refused without the
+    /// privilege, reported in `result()["realtime"]`).
     #[new]
-    #[pyo3(signature = (config, map, spec, address, watchdog_us, command_window_us, seconds=None, sensor_faults=None, command_faults=None, encoder_offset=None, hold_until_enabled=false))]
+    #[pyo3(signature = (config, map, spec, address, watchdog_us, command_window_us, seconds=None, sensor_faults=None, command_faults=None, encoder_offset=None, hold_until_enabled=false, realtime_priority=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -397,7 +405,10 @@ impl EmulatorHandle {
         command_faults: Option<&Bound<'_, PyDict>>,
         encoder_offset: Option<[i64; 3]>,
         hold_until_enabled: bool,
+        realtime_priority: Option<&Bound<'_, PyAny>>,
     ) -> R<Self> {
+        let realtime_priority =
+            realtime_priority_arg("emulator.realtime_priority", realtime_priority)?;
         let encoder_offset = encoder_offset.unwrap_or([0; 3]);
         let parsed: ScenarioSpec = serde_json::from_str(spec).map_err(|e| {
             Error(crate::sim::ScenarioError::new_err(format!(
@@ -428,6 +439,7 @@ impl EmulatorHandle {
             sensor_faults: link_faults("sensor_faults", sensor_faults)?,
             command_faults: link_faults("command_faults", command_faults)?,
             hold_until_enabled,
+            realtime_priority,
             ..EmulatorOptions::default()
         };
         let stop = Arc::new(AtomicBool::new(false));
@@ -516,7 +528,9 @@ impl EmulatorHandle {
         Ok(done)
     }
 
-    /// After the end: `{"periods", "period" (s), "world_ticks", "held_periods", "sessions", "stats": {sent, received, bad_crc, rejected,
+    /// After the end: `{"periods", "period" (s), "world_ticks", "held_periods", "sessions",
+    /// "realtime" (`fifo`, `refused`, `not_requested`, `unsupported`), "realtime_reason",
+    /// "stats": {sent, received, bad_crc, rejected,
     /// dropped, missed, send_errors, superseded}, "watchdog_tripped", "watchdog_trip": None or
     /// {last_command_period, trip_period, last_command_us, tripped_us}, "applied": [A, A],
     /// "injected_sensors" / "injected_commands": {frames, lost, corrupted, duplicated,
@@ -538,6 +552,8 @@ impl EmulatorHandle {
         d.set_item("world_ticks", e.world_ticks)?;
         d.set_item("held_periods", e.held_periods)?;
         d.set_item("sessions", e.sessions)?;
+        d.set_item("realtime", e.realtime.name())?;
+        d.set_item("realtime_reason", e.realtime.to_string())?;
         d.set_item("injected_sensors", fault_counts(py, &e.injected.0)?)?;
         d.set_item("injected_commands", fault_counts(py, &e.injected.1)?)?;
         let trip = match e.trip {
@@ -799,6 +815,28 @@ fn percentiles<'py>(py: Python<'py>, p: &runner::Percentiles) -> PyResult<Bound<
     Ok(d)
 }
 
+/// A SCHED_FIFO priority from Python: `None`, or an integer in
+/// [`realtime::PRIORITY_RANGE`]; anything else (also an integer too large for i64) is a named
+/// range error, never an overflow.
+fn realtime_priority_arg(name: &'static str, p: Option<&Bound<'_, PyAny>>) -> R<Option<u8>> {
+    let (lo, hi) = realtime::PRIORITY_RANGE;
+    let Some(p) = p else { return Ok(None) };
+    match p.extract::<i64>() {
+        Ok(v) if (i64::from(lo)..=i64::from(hi)).contains(&v) => Ok(Some(v as u8)),
+        other => Err(SetupError::OutOfRange {
+            name,
+            value: other
+                .ok()
+                .map(|v| v as f64)
+                .or_else(|| p.extract::<f64>().ok())
+                .unwrap_or(f64::NAN),
+            min: f64::from(lo),
+            max: f64::from(hi),
+        }
+        .into()),
+    }
+}
+
 fn summary_dict<'py>(py: Python<'py>, log: &RunLog) -> PyResult<Bound<'py, PyDict>> {
     let s = &log.summary;
     let d = PyDict::new(py);
@@ -814,6 +852,8 @@ fn summary_dict<'py>(py: Python<'py>, log: &RunLog) -> PyResult<Bound<'py, PyDic
     d.set_item("fault_reason", s.fault.map(|f| f.to_string()))?;
     d.set_item("stop_tick", s.stop_tick)?;
     d.set_item("elapsed", s.elapsed.as_secs_f64())?;
+    d.set_item("realtime", s.realtime.name())?;
+    d.set_item("realtime_reason", s.realtime.to_string())?;
     let backend_error = match s.stop {
         StopReason::Backend(e) => Some(e.to_string()),
         _ => None,
@@ -855,7 +895,7 @@ type RunOutput<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>, Option<PyE
 /// past `summary["rows"]` are NaN), `summary` a dict (counts, stop reason, fault, timing),
 /// `error` the exception that stopped the run (KeyboardInterrupt, observer, driver) or None.
 #[pyfunction]
-#[pyo3(signature = (config, map, spec, backend, calibration=None, real_time=true, spin_us=100.0, limits=None, max_consecutive_overruns=10, observer=None, interval=0.05, stop=None))]
+#[pyo3(signature = (config, map, spec, backend, calibration=None, real_time=true, spin_us=100.0, limits=None, max_consecutive_overruns=10, observer=None, interval=0.05, stop=None, realtime_priority=None))]
 #[allow(clippy::too_many_arguments)]
 fn run_device<'py>(
     py: Python<'py>,
@@ -871,7 +911,9 @@ fn run_device<'py>(
     observer: Option<Py<PyAny>>,
     interval: f64,
     stop: Option<PyRef<'py, StopFlag>>,
+    realtime_priority: Option<&Bound<'py, PyAny>>,
 ) -> R<RunOutput<'py>> {
+    let realtime_priority = realtime_priority_arg("run.realtime_priority", realtime_priority)?;
     let parsed: ScenarioSpec = serde_json::from_str(spec).map_err(|e| json_err("scenario", e))?;
     let cfg = config.0;
     let core_map = map.as_deref().map(|m| &m.0);
@@ -906,6 +948,7 @@ fn run_device<'py>(
         spin: Duration::from_secs_f64(spin_us * 1e-6),
         limits,
         max_consecutive_overruns,
+        realtime_priority,
         ..RunOptions::default()
     };
     let cal = match calibration {
