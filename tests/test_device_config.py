@@ -10,6 +10,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from test_emulator import EmulatorProcess
 
@@ -144,9 +145,10 @@ def test_cli_calibrates_into_the_file_and_runs_from_it(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     run = vssea.Run.load(tmp_path / "fig13_fast_device")
     assert run.experiment == "fig13" and run.variant == "fast" and run.params["device"]["stop"] == "completed"
-    assert (
-        abs(run["meas_q_l"][0]) < 1e-3 and abs(run["meas_x_r"][0] - vssea.ActuatorConfig.paper_prototype()["rollers.max"]) < 1e-3
-    )
+    # The first reading the run took (a skipped first deadline is a NaN row: the machine's, logged).
+    k = int(np.flatnonzero((run["missed"] == 0) & (run["fresh"] == 1))[0])
+    x_max = vssea.ActuatorConfig.paper_prototype()["rollers.max"]
+    assert abs(run["meas_q_l"][k]) < 1e-3 and abs(run["meas_x_r"][k] - x_max) < 1e-3, (k, run["meas_q_l"][k], run["meas_x_r"][k])
     # A missing file is one line naming it.
     bad = _cli("calibrate", "--device-config", str(tmp_path / "missing.toml"))
     assert bad.returncode == 2 and "missing.toml" in bad.stderr and "Traceback" not in bad.stderr

@@ -370,7 +370,8 @@ def test_calibration_homes_against_vssea_emulate_and_the_next_run_uses_it():
     assert r.completed, r.summary
     cfg = vssea.ActuatorConfig.paper_prototype()
     # The rollers end the calibration at the soft end stop, where the run starts.
-    assert abs(r["meas_q_l"][0]) < 1e-3 and abs(r["meas_x_r"][0] - cfg["rollers.max"]) < 1e-3
+    k = int(np.flatnonzero((r["missed"] == 0) & (r["fresh"] == 1))[0])  # the first reading taken
+    assert abs(r["meas_q_l"][k]) < 1e-3 and abs(r["meas_x_r"][k] - cfg["rollers.max"]) < 1e-3, k
 
 
 def test_calibration_without_a_device_says_so():
