@@ -26,7 +26,8 @@ fn main() {
     let cfg = ActuatorConfig::paper_prototype();
     let map = TorqueMap::build(&cfg, BuildOptions::default()).unwrap();
     if mode == "batch" {
-        batch(&map);
+        // `cg_loop N batch`: N points (10^6 when N < 1000).
+        batch(&map, if n >= 1000 { n as usize } else { 1_000_000 });
         return;
     }
     if mode == "lookups" {
@@ -35,6 +36,7 @@ fn main() {
     }
     if mode == "probe" {
         println!("{:?}", torque_axial_probe(&map.view(), 0.05, 0.1));
+        println!("{:?}", torque_stiffness_probe(&map.view(), 0.05, 0.1));
         return;
     }
     let load = Profile::Sine {
@@ -110,7 +112,15 @@ pub fn torque_axial_probe(m: &vssea_core::map::MapView<'_>, x: f64, q: f64) -> (
     m.torque_axial(x, q)
 }
 
-/// Map lookups along the trajectory of `benches/mechanics.rs` (fastest of 50 chunks of 4096).
+/// For reading the lookup's machine code (`objdump -d`).
+#[inline(never)]
+pub fn torque_stiffness_probe(m: &vssea_core::map::MapView<'_>, x: f64, q: f64) -> (f64, f64) {
+    m.torque_stiffness(x, q)
+}
+
+/// Map lookups along the trajectory of `benches/mechanics.rs`, then at its scattered points
+/// (fastest of 200 chunks of 4096). Every output of a lookup is kept (`black_box` of the whole
+/// result, as the criterion benches do), so the compiler cannot drop the parts a caller ignores.
 fn lookups(map: &TorqueMap) {
     use std::hint::black_box;
     let view = map.view();
@@ -123,20 +133,6 @@ fn lookups(map: &TorqueMap) {
             (x, 0.35 * (w * 2.0 * t).sin())
         })
         .collect();
-    let time = |f: &dyn Fn(f64, f64) -> f64| {
-        let mut best = f64::INFINITY;
-        for _ in 0..200 {
-            let t0 = std::time::Instant::now();
-            for &(x, q) in &traj {
-                black_box(f(black_box(x), black_box(q)));
-            }
-            best = best.min(t0.elapsed().as_nanos() as f64 / traj.len() as f64);
-        }
-        best
-    };
-    let a = time(&|x, q| view.lookup(x, q).torque);
-    let b = time(&|x, q| view.torque_stiffness(x, q).1);
-    let c = time(&|x, q| view.torque_axial(x, q).1);
     // Scattered points (the 1024-point set of benches/mechanics.rs' "random" lookups).
     let mut s = 1u64;
     let mut next = move || {
@@ -145,34 +141,34 @@ fn lookups(map: &TorqueMap) {
         s ^= s << 17;
         (s >> 11) as f64 / (1u64 << 53) as f64
     };
-    let traj: Vec<(f64, f64)> = (0..4096)
+    let random: Vec<(f64, f64)> = (0..4096)
         .map(|_| (lo + (hi - lo) * next(), 0.9 * next() - 0.45))
         .collect();
-    let time = |f: &dyn Fn(f64, f64) -> f64| {
+    fn time<T>(pts: &[(f64, f64)], f: impl Fn(f64, f64) -> T) -> f64 {
         let mut best = f64::INFINITY;
         for _ in 0..200 {
             let t0 = std::time::Instant::now();
-            for &(x, q) in &traj {
+            for &(x, q) in pts {
                 black_box(f(black_box(x), black_box(q)));
             }
-            best = best.min(t0.elapsed().as_nanos() as f64 / traj.len() as f64);
+            best = best.min(t0.elapsed().as_nanos() as f64 / pts.len() as f64);
         }
         best
-    };
-    println!(
-        "random lookups, fastest chunk: lookup {:.1} ns, torque_stiffness {:.1} ns, torque_axial {:.1} ns",
-        time(&|x, q| view.lookup(x, q).torque),
-        time(&|x, q| view.torque_stiffness(x, q).1),
-        time(&|x, q| view.torque_axial(x, q).1)
-    );
-    println!("trajectory lookups, fastest chunk: lookup {a:.1} ns, torque_stiffness {b:.1} ns, torque_axial {c:.1} ns");
+    }
+    for (name, pts) in [("trajectory", &traj), ("random", &random)] {
+        println!(
+            "{name} lookups, fastest chunk: lookup {:.1} ns, torque_stiffness {:.1} ns, torque_axial {:.1} ns",
+            time(pts, |x, q| view.lookup(x, q)),
+            time(pts, |x, q| view.torque_stiffness(x, q)),
+            time(pts, |x, q| view.torque_axial(x, q))
+        );
+    }
 }
 
-/// `lookup_into` over 10^6 scattered points (one thread; fastest of 7 passes).
-fn batch(map: &TorqueMap) {
+/// `lookup_into` over `n` scattered, then ordered points (one thread; fastest of 7 passes).
+fn batch(map: &TorqueMap, n: usize) {
     let view = map.view();
     let (lo, hi) = (map.grid().x_min, map.grid().x_max);
-    let n = 1_000_000usize;
     let mut s = 1u64;
     let mut next = || {
         s ^= s << 13;
@@ -190,7 +186,24 @@ fn batch(map: &TorqueMap) {
         best = best.min(t0.elapsed().as_nanos() as f64 / n as f64);
     }
     println!(
-        "lookup_into, 10^6 scattered points, one thread: {best:.1} ns per point ({:.1} M/s)",
+        "lookup_into, {n} scattered points, one thread: {best:.1} ns per point ({:.1} M/s)",
+        1e3 / best
+    );
+    // Ordered points (what `benches/bench_mechanics.py` calls the trajectory).
+    let x: Vec<f64> = (0..n)
+        .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
+        .collect();
+    let q: Vec<f64> = (0..n)
+        .map(|i| 0.4 * (200.0 * i as f64 / (n - 1) as f64).sin())
+        .collect();
+    let mut best = f64::INFINITY;
+    for _ in 0..7 {
+        let t0 = std::time::Instant::now();
+        view.lookup_into(&x, &q, &mut t, &mut k, &mut m);
+        best = best.min(t0.elapsed().as_nanos() as f64 / n as f64);
+    }
+    println!(
+        "lookup_into, {n} ordered points, one thread: {best:.1} ns per point ({:.1} M/s)",
         1e3 / best
     );
 }
