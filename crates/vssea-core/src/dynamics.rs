@@ -25,7 +25,7 @@
 
 use crate::config::ActuatorConfig;
 use crate::fault::{check, Faults, SetupError};
-use crate::map::MapView;
+use crate::map::{Cursor, MapView};
 use libm::{cos, exp, sin, sqrt, tan};
 
 /// Which spring model gives `tau_s` and the axial roller force.
@@ -385,21 +385,22 @@ impl<'a> Spring<'a> {
 }
 
 /// What the right-hand side needs from a spring: `(tau_s, F_ax, in_range)` at `(x_r, q)`
-/// (a trait rather than a closure, so that the evaluation is inlined into the RK4 loop).
+/// (a trait rather than a closure, so that the evaluation is inlined into the RK4 loop). The
+/// map keeps the cell of its last lookup in `cur` (a cache: no result depends on it).
 trait SpringFn {
-    fn at(&self, x: f64, q: f64) -> (f64, f64, bool);
+    fn at(&self, cur: &mut Cursor, x: f64, q: f64) -> (f64, f64, bool);
 }
 
 impl SpringFn for MapView<'_> {
     #[inline(always)]
-    fn at(&self, x: f64, q: f64) -> (f64, f64, bool) {
-        self.torque_axial(x, q)
+    fn at(&self, cur: &mut Cursor, x: f64, q: f64) -> (f64, f64, bool) {
+        self.torque_axial_near(cur, x, q)
     }
 }
 
 impl SpringFn for Spring<'_> {
     #[inline(always)]
-    fn at(&self, x: f64, q: f64) -> (f64, f64, bool) {
+    fn at(&self, _: &mut Cursor, x: f64, q: f64) -> (f64, f64, bool) {
         self.eval(x, q)
     }
 }
@@ -483,6 +484,7 @@ impl Params {
     fn accel<F: SpringFn, const COULOMB: bool, const WALL: bool>(
         &self,
         spring: &F,
+        cur: &mut Cursor,
         r: &Coords,
         v: &Coords,
         held: &Held,
@@ -492,7 +494,7 @@ impl Params {
         let q = r.ml[1] - r.ml[0] * p.inv_n;
         let qd = w[1] - w[0] * p.inv_n;
         let x = p.eta * r.m2;
-        let (tau_s, f_ax, in_range) = spring.at(x, q);
+        let (tau_s, f_ax, in_range) = spring.at(cur, x, q);
         // The coupling torque without the spring: relative damping, stop, relative friction.
         let mut tau_c = p.b_rel * qd + p.deflection_stop(q, qd);
         // One flag for the three Coulomb terms (off for the prototype); a zero coefficient
@@ -579,6 +581,8 @@ pub struct Plant<'a> {
     resistance: [f64; 2],
     heat_gain: f64,
     state: State,
+    /// The map cell of the last lookup (a cache for the next tick's first stage).
+    cursor: Cursor,
     drivers: [Driver; 2],
     energy: EnergyAccount,
     dt: f64,
@@ -707,6 +711,7 @@ impl<'a> Plant<'a> {
             resistance: [c.motor1.resistance, c.motor2.resistance],
             heat_gain: 1.0 - exp(-dt / opts.thermal_time_constant),
             state: State::at_rest(config, 0.0, 0.0, c.rollers.max),
+            cursor: Cursor::default(),
             drivers: [Driver::default(); 2],
             energy: EnergyAccount::default(),
             dt,
@@ -847,10 +852,12 @@ impl<'a> Plant<'a> {
         // One integration loop per spring evaluator and set of terms: the map's loop holds no
         // other model's code, and none tests the options per stage.
         let flags = (p.coulomb, p.wall.is_some());
+        let mut cur = self.cursor;
         let (r, v, in_range) = match self.spring {
-            Spring::Map(ref m) => self.integrate_with(r, v, &held, m, flags),
-            ref other => self.integrate_with(r, v, &held, other, flags),
+            Spring::Map(ref m) => self.integrate_with(r, v, &held, m, &mut cur, flags),
+            ref other => self.integrate_with(r, v, &held, other, &mut cur, flags),
         };
+        self.cursor = cur;
         self.state = State::join(r, v);
         faults.set_if(Faults::MAP_OUT_OF_RANGE, !in_range);
         let e = &mut self.energy;
@@ -876,13 +883,14 @@ impl<'a> Plant<'a> {
         v: Coords,
         held: &Held,
         spring: &F,
+        cur: &mut Cursor,
         flags: (bool, bool),
     ) -> (Coords, Coords, bool) {
         match flags {
-            (false, false) => self.integrate::<F, false, false>(r, v, held, spring),
-            (false, true) => self.integrate::<F, false, true>(r, v, held, spring),
-            (true, false) => self.integrate::<F, true, false>(r, v, held, spring),
-            (true, true) => self.integrate::<F, true, true>(r, v, held, spring),
+            (false, false) => self.integrate::<F, false, false>(r, v, held, spring, cur),
+            (false, true) => self.integrate::<F, false, true>(r, v, held, spring, cur),
+            (true, false) => self.integrate::<F, true, false>(r, v, held, spring, cur),
+            (true, true) => self.integrate::<F, true, true>(r, v, held, spring, cur),
         }
     }
 
@@ -903,6 +911,7 @@ impl<'a> Plant<'a> {
         mut v: Coords,
         held: &Held,
         spring: &F,
+        cur: &mut Cursor,
     ) -> (Coords, Coords, bool) {
         let p = &self.p;
         let h = self.h;
@@ -911,17 +920,17 @@ impl<'a> Plant<'a> {
         let (hh2, hhh, hh6) = (hh * hh, h * hh, h * h6);
         let mut in_range = true;
         for _ in 0..self.substeps {
-            let (a1, r1) = p.accel::<F, COULOMB, WALL>(spring, &r, &v, held);
+            let (a1, r1) = p.accel::<F, COULOMB, WALL>(spring, cur, &r, &v, held);
             let r2 = r.axpy(hh, v);
-            let (a2, r2_in) = p.accel::<F, COULOMB, WALL>(spring, &r2, &v.axpy(hh, a1), held);
+            let (a2, r2_in) = p.accel::<F, COULOMB, WALL>(spring, cur, &r2, &v.axpy(hh, a1), held);
             let r3 = r2.axpy(hh2, a1);
             // The weighted sums as the stages come (the same additions in the same order).
             let (sum_r, sum_v) = (a1.add(a2), a1.axpy(2.0, a2));
-            let (a3, r3_in) = p.accel::<F, COULOMB, WALL>(spring, &r3, &v.axpy(hh, a2), held);
+            let (a3, r3_in) = p.accel::<F, COULOMB, WALL>(spring, cur, &r3, &v.axpy(hh, a2), held);
             let r4 = r.axpy(h, v);
             let r4s = r4.axpy(hhh, a2);
             let (sum_r, sum_v) = (sum_r.add(a3), sum_v.axpy(2.0, a3));
-            let (a4, r4_in) = p.accel::<F, COULOMB, WALL>(spring, &r4s, &v.axpy(h, a3), held);
+            let (a4, r4_in) = p.accel::<F, COULOMB, WALL>(spring, cur, &r4s, &v.axpy(h, a3), held);
             r = r4.axpy(hh6, sum_r);
             v = v.axpy(h6, sum_v.add(a4));
             in_range &= r1 & r2_in & r3_in & r4_in;

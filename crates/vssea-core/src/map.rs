@@ -117,23 +117,28 @@ pub struct MapView<'a> {
 }
 
 /// Coefficients of one cell: one aligned block of 256 bytes. In local coordinates `(tx, tq)`
-/// in [0, 1]^2, `ta[i][j] = [t, a]` holds the coefficients of `tx^i tq^j` in the torque (`t`)
-/// and in the axial force (`a`). Exception: the first q-cell uses the even basis
-/// `{tq^2, tq^4}` for the axial force (no `tq`, `tq^3` terms), and there `ta[i][3][1]`
-/// multiplies `tx^i tq^4`.
+/// in [0, 1]^2, with `t_j` and `a_j` the coefficients of `tx^i tq^j` in the torque and in the
+/// axial force, row `i` is `rows[i] = [[t_0, t_2], [t_1, t_3], [a_0, a_2], [a_1, a_3]]`.
+/// Exception: the first q-cell uses the even basis `{tq^2, tq^4}` for the axial force (no `tq`,
+/// `tq^3` terms), and there the slot of `a_3` holds the coefficient of `tx^i tq^4`.
 ///
 /// The layout serves the lookup's evaluation order: first reduce along x (independent cubics in
-/// `tx`, one row per power of `tx`), then the q polynomials; torque and axial force side by side,
-/// so both channels are one two-lane (SSE2) evaluation with no shuffles, bit for bit the scalar
-/// formulas. Measured with callgrind on `examples/cg_loop.rs` against separate torque and axial
-/// blocks (whose coefficients the compiler paired with unpack instructions): 178 -> 120
-/// instructions per plant lookup, 13,199 -> 10,992 per closed-loop millisecond.
+/// `tx`, one row per power of `tx`, two q-powers per register), then the q polynomials
+/// `(p_3 tq + p_2) tq^2 + (p_1 tq + p_0)`, whose inner pair `[p_1 tq + p_0, p_3 tq + p_2]` is one
+/// two-lane (SSE2) multiply-add of the registers `[p_1, p_3]` and `[p_0, p_2]`; bit for bit the
+/// scalar formulas. Measured with callgrind on `examples/cg_loop.rs`: pairing the channels
+/// `[torque, axial]` per register instead of separate torque and axial blocks (whose
+/// coefficients the compiler paired with unpack instructions) took a plant lookup from 178 to
+/// 120 instructions and the closed-loop millisecond from 13,199 to 10,992; pairing q-powers
+/// keeps the plant's lookup at two more instructions than that and halves the torque-only
+/// reduction of [`MapView::torque_stiffness`] (whose single torque lane the compiler had
+/// gathered from the channel pairs with two loads and a shuffle per register).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(128))]
 pub struct Cell2 {
-    /// `[torque, axial force]` coefficients of `tx^i tq^j` (`tq^4` for the axial force in slot
-    /// 3 of the first q-cell).
-    pub ta: [[[f64; 2]; 4]; 4],
+    /// Per power of `tx`: `[[t_0, t_2], [t_1, t_3], [a_0, a_2], [a_1, a_3]]` (`a_3` is the
+    /// `tq^4` coefficient of the axial force in the first q-cell).
+    pub rows: [[[f64; 2]; 4]; 4],
 }
 
 /// `2^52`: adding it to a float in `[0, 2^51)` rounds that to an integer held in the low
@@ -154,9 +159,10 @@ fn split(f: f64, last: u32) -> (usize, f64) {
     (i as usize, f - f64::from(i))
 }
 
-/// The x reduction of one channel of a cell: the coefficients of `tq^j` at `tx` (`tx2 = tx^2`),
-/// four independent cubics in Estrin's scheme (pairs, then the squared variable: Horner's
-/// operation count, half its dependency chain).
+/// The x reduction of a cell: the coefficients of `tq^j` at `tx` (`tx2 = tx^2`), in the
+/// registers of [`Cell2`] (`[[t_0, t_2], [t_1, t_3], [a_0, a_2], [a_1, a_3]]`): eight independent
+/// cubics in Estrin's scheme (pairs, then the squared variable: Horner's operation count, half
+/// its dependency chain).
 #[inline(always)]
 fn reduce_x(rows: &[[[f64; 2]; 4]; 4], tx: f64, tx2: f64) -> [[f64; 2]; 4] {
     let mut p = [[0.0; 2]; 4];
@@ -168,10 +174,11 @@ fn reduce_x(rows: &[[[f64; 2]; 4]; 4], tx: f64, tx2: f64) -> [[f64; 2]; 4] {
     p
 }
 
-/// Lane `l` of a reduced pair row: `0` the torque, `1` the axial force.
+/// Channel `l` of a reduced cell, `[p_0, p_1, p_2, p_3]`: `0` the torque, `1` the axial force.
 #[inline(always)]
 fn lane(p: &[[f64; 2]; 4], l: usize) -> [f64; 4] {
-    [p[0][l], p[1][l], p[2][l], p[3][l]]
+    let (even, odd) = (p[2 * l], p[2 * l + 1]);
+    [even[0], odd[0], even[1], odd[1]]
 }
 
 /// Torque value and d/dtq from the reduced torque row `p` at `tq` (`tq2 = tq^2`).
@@ -195,6 +202,189 @@ fn axial_q(p: &[f64; 4], tq: f64, tq2: f64, first: bool) -> f64 {
 fn axial_dq(p: &[f64; 4], tq: f64, tq2: f64, first: bool) -> f64 {
     let top_d = if first { 4.0 * tq2 * tq } else { 3.0 * tq2 };
     p[3] * top_d + ((p[2] + p[2]) * tq + p[1])
+}
+
+/// Torque and axial values from a reduced cell `p` (see [`reduce_x`]) at `tq` (`tq2 = tq^2`):
+/// `(p3 top + p2) tq^2 + (p1 tq + p0)` with `top = tq`, or `tq^2` for the axial force in the
+/// first q-cell (what [`torque_q`] and [`axial_q`] compute for the values).
+#[inline(always)]
+fn pair_values(p: &[[f64; 2]; 4], tq: f64, tq2: f64, first: bool) -> [f64; 2] {
+    let top = if first { tq2 } else { tq };
+    // `[p1 tq + p0, p3 top + p2]` per channel.
+    let zt = [p[1][0] * tq + p[0][0], p[1][1] * tq + p[0][1]];
+    let za = [p[3][0] * tq + p[2][0], p[3][1] * top + p[2][1]];
+    [zt[1] * tq2 + zt[0], za[1] * tq2 + za[0]]
+}
+
+/// The values of a cell's two channels at `(tx, tq)`, `[torque, axial force]`, with the sign
+/// bit of `sign_of` applied to the torque: [`reduce_x`], [`pair_values`] and [`odd`], bit for
+/// bit. On x86_64 written with SSE2 intrinsics (the x86_64 baseline), which fixes the register
+/// use of the plant's inlined lookup: left to itself, the compiler's vectorizer gathered the
+/// coefficients lane by lane (two loads and a shuffle per register, ~10 more instructions per
+/// lookup) and moved the torque through an integer register for its sign. The portable
+/// version elsewhere, and in tests on x86_64.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code, unused_unsafe)]
+#[inline(always)]
+fn cell_values(cc: &Cell2, tx: f64, tq: f64, first: bool, sign_of: f64) -> [f64; 2] {
+    use core::arch::x86_64::{
+        __m128d, _mm_add_pd, _mm_and_pd, _mm_load_pd, _mm_mul_pd, _mm_set1_pd, _mm_set_pd,
+        _mm_set_sd, _mm_storeu_pd, _mm_unpackhi_pd, _mm_unpacklo_pd, _mm_xor_pd,
+    };
+    let (tx2, tq2) = (tx * tx, tq * tq);
+    let mut out = [0.0; 2];
+    // SAFETY: SSE2 is part of the x86_64 baseline, so the intrinsics exist on every x86_64
+    // target; `Cell2` is aligned to 128 bytes, so each `[f64; 2]` pair of `rows` is 16-byte
+    // aligned as `_mm_load_pd` requires, and the pointers come from references (valid for
+    // reads of 16 bytes); `out` is two writable f64 for `_mm_storeu_pd` (no alignment needed).
+    unsafe {
+        let ld = |i: usize, m: usize| _mm_load_pd(cc.rows[i][m].as_ptr());
+        let (vx, vx2) = (_mm_set1_pd(tx), _mm_set1_pd(tx2));
+        // `(r3 tx + r2) tx^2 + (r1 tx + r0)` per lane, as `reduce_x`.
+        let p: [__m128d; 4] = core::array::from_fn(|m| {
+            _mm_add_pd(
+                _mm_mul_pd(_mm_add_pd(_mm_mul_pd(ld(3, m), vx), ld(2, m)), vx2),
+                _mm_add_pd(_mm_mul_pd(ld(1, m), vx), ld(0, m)),
+            )
+        });
+        // As `pair_values`: `[p1 tq + p0, p3 top + p2]` per channel, then the high lanes times
+        // `tq^2` plus the low lanes, both channels in one register (`_mm_set_pd` takes the
+        // high lane first).
+        let top = if first { tq2 } else { tq };
+        let zt = _mm_add_pd(_mm_mul_pd(p[1], _mm_set1_pd(tq)), p[0]);
+        let za = _mm_add_pd(_mm_mul_pd(p[3], _mm_set_pd(top, tq)), p[2]);
+        let v = _mm_add_pd(
+            _mm_mul_pd(_mm_unpackhi_pd(zt, za), _mm_set1_pd(tq2)),
+            _mm_unpacklo_pd(zt, za),
+        );
+        // `odd`: XOR the torque with `[sign bit of sign_of, 0]`.
+        let sign = _mm_and_pd(_mm_set_sd(sign_of), _mm_set_sd(-0.0));
+        _mm_storeu_pd(out.as_mut_ptr(), _mm_xor_pd(v, sign));
+    }
+    out
+}
+
+/// Torque, its `tq`-derivative and the axial force in a cell at `(tx, tq)`: [`reduce_x`], then
+/// [`torque_q`] and [`axial_q`], bit for bit, written with SSE2 intrinsics on x86_64 like
+/// [`cell_values`] (left to itself, the compiler regathered the coefficients lane by lane).
+/// A caller that drops the axial force gets the torque-only code (the compiler removes it).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code, unused_unsafe)]
+#[inline(always)]
+fn cell_all(cc: &Cell2, tx: f64, tq: f64, first: bool) -> (f64, f64, f64) {
+    use core::arch::x86_64::{
+        __m128d, _mm_add_pd, _mm_add_sd, _mm_cvtsd_f64, _mm_load_pd, _mm_mul_pd, _mm_mul_sd,
+        _mm_set1_pd, _mm_set_pd, _mm_set_sd, _mm_unpackhi_pd, _mm_unpacklo_pd,
+    };
+    // SAFETY: as in `cell_values`: SSE2 is baseline on x86_64 and every pair of the 128-byte
+    // aligned `Cell2` is 16-byte aligned for `_mm_load_pd` (read through a reference).
+    unsafe {
+        let ld = |i: usize, m: usize| _mm_load_pd(cc.rows[i][m].as_ptr());
+        let (vx, vx2) = (_mm_set1_pd(tx), _mm_set1_pd(tx * tx));
+        // `[p0, p2]` and `[p1, p3]` of the torque, then of the axial force, as `reduce_x`.
+        let p: [__m128d; 4] = core::array::from_fn(|m| {
+            _mm_add_pd(
+                _mm_mul_pd(_mm_add_pd(_mm_mul_pd(ld(3, m), vx), ld(2, m)), vx2),
+                _mm_add_pd(_mm_mul_pd(ld(1, m), vx), ld(0, m)),
+            )
+        });
+        let (vq, tq2) = (_mm_set1_pd(tq), tq * tq);
+        // Values `(p3 top + p2) tq^2 + (p1 tq + p0)` as in `cell_values`: `[torque, axial]`.
+        let top = if first { tq2 } else { tq };
+        let zt = _mm_add_pd(_mm_mul_pd(p[1], vq), p[0]);
+        let za = _mm_add_pd(_mm_mul_pd(p[3], _mm_set_pd(top, tq)), p[2]);
+        let v = _mm_add_pd(
+            _mm_mul_pd(_mm_unpackhi_pd(zt, za), _mm_set1_pd(tq2)),
+            _mm_unpacklo_pd(zt, za),
+        );
+        // `dt = (3 p3) tq^2 + ((p2 + p2) tq + p1)` of the torque, in scalars (low lanes).
+        let (p1, p2, p3) = (
+            p[1],
+            _mm_unpackhi_pd(p[0], p[0]),
+            _mm_unpackhi_pd(p[1], p[1]),
+        );
+        let inner = _mm_add_sd(_mm_mul_sd(_mm_add_sd(p2, p2), vq), p1);
+        let dt = _mm_add_sd(
+            _mm_mul_sd(_mm_mul_sd(_mm_set_sd(3.0), p3), _mm_set_sd(tq2)),
+            inner,
+        );
+        let a = _mm_unpackhi_pd(v, v);
+        (_mm_cvtsd_f64(v), _mm_cvtsd_f64(dt), _mm_cvtsd_f64(a))
+    }
+}
+
+/// Portable [`cell_all`].
+#[cfg(any(test, not(target_arch = "x86_64")))]
+#[inline(always)]
+fn cell_all_portable(cc: &Cell2, tx: f64, tq: f64, first: bool) -> (f64, f64, f64) {
+    let p = reduce_x(&cc.rows, tx, tx * tx);
+    let tq2 = tq * tq;
+    let (t, dt) = torque_q(&lane(&p, 0), tq, tq2);
+    (t, dt, axial_q(&lane(&p, 1), tq, tq2, first))
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+use cell_all_portable as cell_all;
+
+/// Portable [`cell_values`] (the same operations in the same order).
+#[cfg(any(test, not(target_arch = "x86_64")))]
+#[inline(always)]
+fn cell_values_portable(cc: &Cell2, tx: f64, tq: f64, first: bool, sign_of: f64) -> [f64; 2] {
+    let p = reduce_x(&cc.rows, tx, tx * tx);
+    let [t, a] = pair_values(&p, tq, tq * tq, first);
+    [odd(sign_of.to_bits() & (1 << 63), t), a]
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+use cell_values_portable as cell_values;
+
+/// How many points ahead [`MapView::lookup_into`] prefetches: enough lookups (~30 ns each) to
+/// cover a DRAM access (~100 ns) with a few cells in flight.
+const PREFETCH_AHEAD: usize = 8;
+
+/// Prefetch the four 64-byte lines of a cell (`_mm_prefetch`, SSE, part of the x86_64
+/// baseline): a hint, which changes no result.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code, unused_unsafe)]
+#[inline(always)]
+fn prefetch_cell(cc: &Cell2) {
+    use core::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+    let p = (cc as *const Cell2).cast::<i8>();
+    for line in 0..core::mem::size_of::<Cell2>() / 64 {
+        // SAFETY: SSE is part of the x86_64 baseline; a prefetch reads nothing and cannot fault,
+        // and the address is inside the referenced cell (`wrapping_add` stays in bounds).
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(64 * line)) };
+    }
+}
+
+/// The portable [`prefetch_cell`]: nothing (the batch gives the same results, without the
+/// overlap of memory accesses).
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn prefetch_cell(_: &Cell2) {}
+
+/// The cell a run of nearby lookups expects to stay in, for
+/// [`MapView::torque_axial_near`]: a cache that changes no result. A new cursor (`default`)
+/// holds no cell, so its first lookup takes the full path and remembers the cell it found.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cursor {
+    /// Column and row of the cell as floats (NaN in a new cursor: every test fails).
+    fi: f64,
+    fj: f64,
+    /// The same as integers.
+    i: u32,
+    j: u32,
+}
+
+impl Default for Cursor {
+    fn default() -> Self {
+        Cursor {
+            fi: f64::NAN,
+            fj: f64::NAN,
+            i: 0,
+            j: 0,
+        }
+    }
 }
 
 /// Monomial coefficients of the cubic Hermite basis on [0, 1]: value at 0, slope at 0, value at
@@ -468,8 +658,7 @@ impl<'a> MapView<'a> {
     fn torque_at(&self, c: &Cell) -> (f64, f64) {
         match self.cell2(c) {
             Some(cc) => {
-                let p = reduce_x(&cc.ta, c.tx, c.tx * c.tx);
-                let (t, k) = torque_q(&lane(&p, 0), c.tq, c.tq * c.tq);
+                let (t, k, _) = cell_all(cc, c.tx, c.tq, c.j == 0);
                 (t, k * self.inv_hq)
             }
             None => self.eval(self.torque, c, &self.basis(c, false)),
@@ -498,30 +687,24 @@ impl<'a> MapView<'a> {
     pub fn torque_axial(&self, x_r: f64, q: f64) -> (f64, f64, bool) {
         let c = self.cell(x_r, q);
         let (torque, axial) = match self.cell2(&c) {
+            Some(cc) if c.beyond == 0.0 => {
+                // What `extend` gives inside the table, without its slopes.
+                let [t, a] = cell_values(cc, c.tx, c.tq, c.j == 0, q);
+                (t, a)
+            }
             Some(cc) => {
                 let (tx, tq) = (c.tx, c.tq);
                 let (tx2, tq2) = (tx * tx, tq * tq);
                 let first = c.j == 0;
-                let p = reduce_x(&cc.ta, tx, tx2);
-                // Both channels in lanes: `(p3 top + p2) tq^2 + (p1 tq + p0)` with `top = tq`,
-                // or `tq^2` for the axial force in the first q-cell (what `axial_q` computes).
-                let top = [tq, if first { tq2 } else { tq }];
-                let v: [f64; 2] = core::array::from_fn(|l| {
-                    (p[3][l] * top[l] + p[2][l]) * tq2 + (p[1][l] * tq + p[0][l])
-                });
-                let (t, a) = (v[0], v[1]);
+                let p = reduce_x(&cc.rows, tx, tx2);
+                let [t, a] = pair_values(&p, tq, tq2, first);
                 let (pt, pa) = (lane(&p, 0), lane(&p, 1));
-                if c.beyond != 0.0 {
-                    let (_, k) = torque_q(&pt, tq, tq2);
-                    let ad = axial_dq(&pa, tq, tq2, first) * self.inv_hq;
-                    (
-                        odd(c.sign, extend(t, k * self.inv_hq, c.beyond)),
-                        extend(a, ad, c.beyond),
-                    )
-                } else {
-                    // What `extend` gives inside the table, without its slopes.
-                    (odd(c.sign, t), a)
-                }
+                let (_, k) = torque_q(&pt, tq, tq2);
+                let ad = axial_dq(&pa, tq, tq2, first) * self.inv_hq;
+                (
+                    odd(c.sign, extend(t, k * self.inv_hq, c.beyond)),
+                    extend(a, ad, c.beyond),
+                )
             }
             None => {
                 let (t, k) = self.torque_at(&c);
@@ -532,24 +715,80 @@ impl<'a> MapView<'a> {
         (torque, axial, c.in_range)
     }
 
+    /// [`torque_axial`](Self::torque_axial) with a [`Cursor`]: bit for bit the same numbers,
+    /// for a run of lookups that mostly stay in one cell (the plant's RK4 stages). When the point
+    /// lies strictly inside the cursor's cell (and inside the table), the local coordinates are
+    /// `f - i` with the cell's `i` known beforehand, which is exactly what the full path computes
+    /// there (its index rounding gives that `i` for every `f` in `(i, i + 1)`); the tests are
+    /// compares beside the arithmetic, so the cell's coefficients load before the point is known
+    /// and the rounding to an index leaves the dependency chain. Otherwise (another cell, a node
+    /// line, beyond `q_max`, NaN, no cell coefficients in the view) it takes the full path and the
+    /// cursor moves to the cell found there.
+    #[inline(always)]
+    pub fn torque_axial_near(&self, cur: &mut Cursor, x_r: f64, q: f64) -> (f64, f64, bool) {
+        let g = &self.grid;
+        let fx = (x_r - g.x_min) * self.inv_hx;
+        let aq = q.abs();
+        let q_in = aq <= g.q_max;
+        let (tx, tq) = (fx - cur.fi, aq * self.inv_hq - cur.fj);
+        // `i <= last` keeps a cursor made by another view from naming a cell outside this grid.
+        let hit = (tx > 0.0)
+            & (tx < 1.0)
+            & (tq > 0.0)
+            & (tq < 1.0)
+            & q_in
+            & (cur.i <= self.last_x)
+            & (cur.j <= self.last_q);
+        let cells = match self.cells {
+            Some(cells) if hit => cells,
+            _ => return self.torque_axial_miss(cur, x_r, q),
+        };
+        let cc = &cells[cur.i as usize * (g.nq - 1) + cur.j as usize];
+        // Inside the table, as `torque_axial` gives it (no linear extension).
+        let [t, a] = cell_values(cc, tx, tq, cur.j == 0, q);
+        (t, a, (x_r >= g.x_min) & (x_r <= g.x_max))
+    }
+
+    /// The full path of [`torque_axial_near`](Self::torque_axial_near); moves the cursor to
+    /// the cell of `(x_r, q)`. Out of line: the near path's test is a branch, not a select.
+    #[cold]
+    #[inline(never)]
+    fn torque_axial_miss(&self, cur: &mut Cursor, x_r: f64, q: f64) -> (f64, f64, bool) {
+        let c = self.cell(x_r, q);
+        *cur = Cursor {
+            fi: c.i as f64,
+            fj: c.j as f64,
+            i: c.i as u32,
+            j: c.j as u32,
+        };
+        self.torque_axial(x_r, q)
+    }
+
     /// Torque, stiffness and motor-2 load at roller position `x_r` (m) and deflection `q` (rad).
     /// Bounded time (no search, no loop over data), no allocation.
     #[inline]
     pub fn lookup(&self, x_r: f64, q: f64) -> Lookup {
+        self.lookup_inline(x_r, q)
+    }
+
+    /// [`lookup`](Self::lookup), always inlined (the batch's loop body).
+    #[inline(always)]
+    fn lookup_inline(&self, x_r: f64, q: f64) -> Lookup {
         let c = self.cell(x_r, q);
         let (t, k, a, ad) = match self.cell2(&c) {
+            // Inside the table (no slopes for the linear extension).
+            Some(cc) if c.beyond == 0.0 => {
+                let (t, k, a) = cell_all(cc, c.tx, c.tq, c.j == 0);
+                (t, k * self.inv_hq, a, 0.0)
+            }
             Some(cc) => {
-                // One x reduction serves both channels (lanes 0 and 1).
+                // One x reduction serves both channels.
                 let (tq, tq2) = (c.tq, c.tq * c.tq);
-                let p = reduce_x(&cc.ta, c.tx, c.tx * c.tx);
+                let p = reduce_x(&cc.rows, c.tx, c.tx * c.tx);
                 let (t, k) = torque_q(&lane(&p, 0), tq, tq2);
                 let pa = lane(&p, 1);
                 let first = c.j == 0;
-                let ad = if c.beyond != 0.0 {
-                    axial_dq(&pa, tq, tq2, first) * self.inv_hq
-                } else {
-                    0.0
-                };
+                let ad = axial_dq(&pa, tq, tq2, first) * self.inv_hq;
                 (t, k * self.inv_hq, axial_q(&pa, tq, tq2, first), ad)
             }
             None => {
@@ -638,20 +877,65 @@ impl<'a> MapView<'a> {
     ) -> usize {
         let n = x_r.len();
         assert!(q.len() == n && torque.len() == n && stiffness.len() == n && motor2.len() == n);
+        // While point `i` is evaluated, the cell of point `i + PREFETCH_AHEAD` is requested
+        // from memory, so that scattered points wait for several cells at once rather than for
+        // one after the other. Zipped iterators: no per-element bounds checks.
+        let head = n.saturating_sub(PREFETCH_AHEAD);
+        let (x0, x1) = x_r.split_at(head);
+        let (q0, q1) = q.split_at(head);
+        let (t0, t1) = torque.split_at_mut(head);
+        let (k0, k1) = stiffness.split_at_mut(head);
+        let (m0, m1) = motor2.split_at_mut(head);
+        let later = x_r.iter().zip(q).skip(PREFETCH_AHEAD);
+        // The last cell asked for: ordered points ask for each cell once.
+        let mut asked = usize::MAX;
         let mut outside = 0;
-        // Zipped iterators: no per-element bounds checks.
-        let outs = torque
-            .iter_mut()
-            .zip(stiffness.iter_mut())
-            .zip(motor2.iter_mut());
-        for ((&x, &q), ((t, k), m)) in x_r.iter().zip(q).zip(outs) {
-            let l = self.lookup(x, q);
-            *t = l.torque;
-            *k = l.stiffness;
-            *m = l.motor2_torque;
-            outside += usize::from(!l.in_range);
+        let outs = t0.iter_mut().zip(k0.iter_mut()).zip(m0.iter_mut());
+        for (((&x, &q), (&xa, &qa)), ((t, k), m)) in x0.iter().zip(q0).zip(later).zip(outs) {
+            asked = self.prefetch(xa, qa, asked);
+            outside += self.lookup_one(x, q, t, k, m);
+        }
+        let outs = t1.iter_mut().zip(k1.iter_mut()).zip(m1.iter_mut());
+        for ((&x, &q), ((t, k), m)) in x1.iter().zip(q1).zip(outs) {
+            outside += self.lookup_one(x, q, t, k, m);
         }
         outside
+    }
+
+    /// One point of [`lookup_into`](Self::lookup_into): 1 if it was outside the grid.
+    #[inline(always)]
+    fn lookup_one(&self, x: f64, q: f64, t: &mut f64, k: &mut f64, m: &mut f64) -> usize {
+        let l = self.lookup_inline(x, q);
+        *t = l.torque;
+        *k = l.stiffness;
+        *m = l.motor2_torque;
+        usize::from(!l.in_range)
+    }
+
+    /// Ask for the cell coefficients near `(x_r, q)` to be brought into the cache unless that
+    /// cell is `asked` (no effect on any result; nothing without the cell table or off
+    /// x86_64). Returns the cell's index.
+    #[inline(always)]
+    fn prefetch(&self, x_r: f64, q: f64, asked: usize) -> usize {
+        let Some(cells) = self.cells else {
+            return asked;
+        };
+        // The cell as `split` finds it, from the unclamped coordinates (beyond the table the
+        // index may be another edge cell's, or meaningless past 2^51 steps but clamped: a hint).
+        let index = |f: f64, last: u32| {
+            let r = f - 0.5;
+            let r = if r > 0.0 { r } else { 0.0 };
+            ((r + ROUND).to_bits() as u32).min(last)
+        };
+        let i = index((x_r - self.grid.x_min) * self.inv_hx, self.last_x);
+        let j = index(q.abs() * self.inv_hq, self.last_q);
+        let k = i as usize * (self.grid.nq - 1) + j as usize;
+        if k != asked {
+            if let Some(cc) = cells.get(k) {
+                prefetch_cell(cc);
+            }
+        }
+        k
     }
 
     /// Batched [`energy`](Self::energy).
@@ -774,19 +1058,19 @@ impl TorqueMap {
                 let t = patch(&torque, &grid, i, j, false);
                 let a = patch(&axial, &grid, i, j, true);
                 let mut c = Cell2 {
-                    ta: [[[0.0; 2]; 4]; 4],
+                    rows: [[[0.0; 2]; 4]; 4],
                 };
                 for ix in 0..4 {
-                    for jq in 0..4 {
-                        c.ta[ix][jq] = [t[ix][jq], a[ix][jq]];
-                    }
-                    if j == 0 {
+                    let a3 = if j == 0 {
                         // Even basis: only tq^2 and tq^4 (EVEN_POLY), so the tq^3 slot is free.
                         debug_assert!(a[ix][1] == 0.0 && a[ix][3] == 0.0);
-                        c.ta[ix][3][1] = a[ix][4];
+                        a[ix][4]
                     } else {
                         debug_assert!(a[ix][4] == 0.0);
-                    }
+                        a[ix][3]
+                    };
+                    let (t, a) = (&t[ix], &a[ix]);
+                    c.rows[ix] = [[t[0], t[2]], [t[1], t[3]], [a[0], a[2]], [a[1], a3]];
                 }
                 cells.push(c);
             }
@@ -969,6 +1253,174 @@ mod tests {
                 assert_eq!(bits(t2), bits(l.torque), "{ctx:?}");
                 assert_eq!(bits(a), bits(l.axial_force), "{ctx:?}");
                 assert_eq!(r, l.in_range, "{ctx:?}");
+            }
+        }
+    }
+
+    fn rng(seed: u64) -> impl FnMut() -> f64 {
+        let mut s = seed;
+        move || {
+            s = s
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    fn small_map(nx: usize, nq: usize) -> TorqueMap {
+        let opts = BuildOptions {
+            nx,
+            nq,
+            q_max: None,
+        };
+        TorqueMap::build(&ActuatorConfig::paper_prototype(), opts).unwrap()
+    }
+
+    fn bits(v: f64) -> u64 {
+        if v.is_nan() {
+            u64::MAX
+        } else {
+            v.to_bits()
+        }
+    }
+
+    /// `torque_axial_near` gives `torque_axial`'s numbers bit for bit whatever the cursor holds:
+    /// along slow walks (mostly hits), across cell edges and node lines, on jumps, beyond the
+    /// table, for NaN and infinite inputs, and with a cursor last moved by another map's view.
+    #[test]
+    fn near_lookups_agree_with_torque_axial_bit_for_bit() {
+        let (map, other) = (small_map(12, 10), small_map(20, 16));
+        let g = map.grid();
+        let mut next = rng(0x9e37_79b9);
+        let mut pts = Vec::new();
+        // Slow walks (steps of ~1/20 of a cell), some leaving the table.
+        for _ in 0..40 {
+            let (mut x, mut q) = (
+                g.x_min + (g.x_max - g.x_min) * next(),
+                (2.0 * next() - 1.0) * g.q_max,
+            );
+            for _ in 0..200 {
+                x += (next() - 0.5) * 0.1 * g.hx();
+                q += (next() - 0.5) * 0.1 * g.hq();
+                pts.push((x, q));
+            }
+        }
+        // Jumps over and beyond the whole table, node lines and special values.
+        for _ in 0..5000 {
+            let x = g.x_min - 0.002 + (g.x_max - g.x_min + 0.004) * next();
+            pts.push((x, (2.4 * next() - 1.2) * g.q_max));
+            let (i, j) = ((next() * 12.0) as usize, (next() * 10.0) as usize);
+            pts.push((g.x(i.min(11)), g.q(j.min(9))));
+            pts.push((g.x(i.min(11)), -g.q(j.min(9))));
+        }
+        for x in [g.x_min, g.x_max, 0.5 * (g.x_min + g.x_max), f64::NAN] {
+            for q in [
+                0.0,
+                -0.0,
+                g.q_max,
+                -g.q_max,
+                f64::NAN,
+                f64::INFINITY,
+                -1e300,
+            ] {
+                pts.push((x, q));
+            }
+        }
+        for view in [map.view(), map.node_view()] {
+            let mut cur = Cursor::default();
+            for (n, &(x, q)) in pts.iter().enumerate() {
+                if n % 997 == 0 {
+                    // A cursor moved by a bigger map's view: must not name a cell here.
+                    let og = other.grid();
+                    other
+                        .view()
+                        .torque_axial_near(&mut cur, og.x_max - 1e-4, 0.99 * og.q_max);
+                }
+                let want = view.torque_axial(x, q);
+                let got = view.torque_axial_near(&mut cur, x, q);
+                let ctx = (x, q, want, got, cur);
+                assert_eq!(bits(got.0), bits(want.0), "{ctx:?}");
+                assert_eq!(bits(got.1), bits(want.1), "{ctx:?}");
+                assert_eq!(got.2, want.2, "{ctx:?}");
+            }
+        }
+    }
+
+    /// The SSE2 cell evaluation (x86_64) and the portable one give the same bits.
+    #[test]
+    fn cell_values_match_the_portable_version() {
+        let map = small_map(12, 10);
+        let mut next = rng(7);
+        for (n, cc) in map.cells.iter().enumerate() {
+            for _ in 0..50 {
+                let (tx, tq, sign_of) = (next(), next(), next() - 0.5);
+                let first = n % 9 == 0;
+                let (a, b) = (
+                    cell_values(cc, tx, tq, first, sign_of),
+                    cell_values_portable(cc, tx, tq, first, sign_of),
+                );
+                assert_eq!(a.map(bits), b.map(bits), "{n} {tx} {tq}");
+            }
+        }
+    }
+
+    /// The SSE2 evaluation of all three numbers (x86_64) and the portable one give the same
+    /// bits.
+    #[test]
+    fn cell_all_matches_the_portable_version() {
+        let map = small_map(12, 10);
+        let mut next = rng(5);
+        for (n, cc) in map.cells.iter().enumerate() {
+            for _ in 0..50 {
+                let (tx, tq, first) = (next(), next(), n % 9 == 0);
+                let (a, b) = (
+                    cell_all(cc, tx, tq, first),
+                    cell_all_portable(cc, tx, tq, first),
+                );
+                let b3 = |v: (f64, f64, f64)| (bits(v.0), bits(v.1), bits(v.2));
+                assert_eq!(b3(a), b3(b), "{n} {tx} {tq}");
+            }
+        }
+    }
+
+    /// The batch (with its prefetches) gives `lookup`'s numbers bit for bit and counts the
+    /// points outside the grid, for lengths below, at and above the prefetch distance.
+    #[test]
+    fn lookup_into_agrees_with_lookup_bit_for_bit() {
+        let map = small_map(12, 10);
+        let g = map.grid();
+        let mut next = rng(11);
+        for view in [map.view(), map.node_view()] {
+            for n in [
+                0,
+                1,
+                PREFETCH_AHEAD - 1,
+                PREFETCH_AHEAD,
+                PREFETCH_AHEAD + 1,
+                3000,
+            ] {
+                let mut x: Vec<f64> = (0..n)
+                    .map(|_| g.x_min - 0.002 + (g.x_max - g.x_min + 0.004) * next())
+                    .collect();
+                let q: Vec<f64> = (0..n).map(|_| (2.4 * next() - 1.2) * g.q_max).collect();
+                if n > 2 {
+                    x[1] = f64::NAN;
+                }
+                let (mut t, mut k, mut m) = (
+                    alloc::vec![0.0; n],
+                    alloc::vec![0.0; n],
+                    alloc::vec![0.0; n],
+                );
+                let outside = view.lookup_into(&x, &q, &mut t, &mut k, &mut m);
+                let mut want_outside = 0;
+                for i in 0..n {
+                    let l = view.lookup(x[i], q[i]);
+                    assert_eq!(bits(t[i]), bits(l.torque), "{i}");
+                    assert_eq!(bits(k[i]), bits(l.stiffness), "{i}");
+                    assert_eq!(bits(m[i]), bits(l.motor2_torque), "{i}");
+                    want_outside += usize::from(!l.in_range);
+                }
+                assert_eq!(outside, want_outside);
             }
         }
     }
