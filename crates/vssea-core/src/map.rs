@@ -118,8 +118,9 @@ pub struct MapView<'a> {
 
 /// Coefficients of one cell: one aligned block of 256 bytes. In local coordinates `(tx, tq)`
 /// in [0, 1]^2, with `t_j` and `a_j` the coefficients of `tx^i tq^j` in the torque and in the
-/// axial force, row `i` is `rows[i] = [[t_0, t_2], [t_1, t_3], [a_0, a_2], [a_1, a_3]]`.
-/// Exception: the first q-cell uses the even basis `{tq^2, tq^4}` for the axial force (no `tq`,
+/// axial force, the registers `[t_0, t_2], [t_1, t_3], [a_0, a_2], [a_1, a_3]` (`m = 0..4`) of
+/// power `i` are `regs[m][i]`: the torque's in the first 128 bytes (two cache lines, all that
+/// [`MapView::torque_stiffness`] reads), the axial force's in the other two. Exception: the first q-cell uses the even basis `{tq^2, tq^4}` for the axial force (no `tq`,
 /// `tq^3` terms), and there the slot of `a_3` holds the coefficient of `tx^i tq^4`.
 ///
 /// The layout serves the lookup's evaluation order: first reduce along x (independent cubics in
@@ -132,13 +133,14 @@ pub struct MapView<'a> {
 /// 120 instructions and the closed-loop millisecond from 13,199 to 10,992; pairing q-powers
 /// keeps the plant's lookup at two more instructions than that and halves the torque-only
 /// reduction of [`MapView::torque_stiffness`] (whose single torque lane the compiler had
-/// gathered from the channel pairs with two loads and a shuffle per register).
+/// gathered from the channel pairs with two loads and a shuffle per register), which then also
+/// reads half the cache lines.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(128))]
 pub struct Cell2 {
-    /// Per power of `tx`: `[[t_0, t_2], [t_1, t_3], [a_0, a_2], [a_1, a_3]]` (`a_3` is the
-    /// `tq^4` coefficient of the axial force in the first q-cell).
-    pub rows: [[[f64; 2]; 4]; 4],
+    /// `regs[m][i]`: register `m` of `[[t_0, t_2], [t_1, t_3], [a_0, a_2], [a_1, a_3]]` for the
+    /// power `tx^i` (`a_3` is the `tq^4` coefficient of the axial force in the first q-cell).
+    pub regs: [[[f64; 2]; 4]; 4],
 }
 
 /// `2^52`: adding it to a float in `[0, 2^51)` rounds that to an integer held in the low
@@ -164,11 +166,11 @@ fn split(f: f64, last: u32) -> (usize, f64) {
 /// cubics in Estrin's scheme (pairs, then the squared variable: Horner's operation count, half
 /// its dependency chain).
 #[inline(always)]
-fn reduce_x(rows: &[[[f64; 2]; 4]; 4], tx: f64, tx2: f64) -> [[f64; 2]; 4] {
+fn reduce_x(regs: &[[[f64; 2]; 4]; 4], tx: f64, tx2: f64) -> [[f64; 2]; 4] {
     let mut p = [[0.0; 2]; 4];
-    for (k, pk) in p.iter_mut().enumerate() {
+    for (r, pk) in regs.iter().zip(p.iter_mut()) {
         for (l, v) in pk.iter_mut().enumerate() {
-            *v = (rows[3][k][l] * tx + rows[2][k][l]) * tx2 + (rows[1][k][l] * tx + rows[0][k][l]);
+            *v = (r[3][l] * tx + r[2][l]) * tx2 + (r[1][l] * tx + r[0][l]);
         }
     }
     p
@@ -234,11 +236,11 @@ fn cell_values(cc: &Cell2, tx: f64, tq: f64, first: bool, sign_of: f64) -> [f64;
     let (tx2, tq2) = (tx * tx, tq * tq);
     let mut out = [0.0; 2];
     // SAFETY: SSE2 is part of the x86_64 baseline, so the intrinsics exist on every x86_64
-    // target; `Cell2` is aligned to 128 bytes, so each `[f64; 2]` pair of `rows` is 16-byte
+    // target; `Cell2` is aligned to 128 bytes, so each `[f64; 2]` pair of `regs` is 16-byte
     // aligned as `_mm_load_pd` requires, and the pointers come from references (valid for
     // reads of 16 bytes); `out` is two writable f64 for `_mm_storeu_pd` (no alignment needed).
     unsafe {
-        let ld = |i: usize, m: usize| _mm_load_pd(cc.rows[i][m].as_ptr());
+        let ld = |i: usize, m: usize| _mm_load_pd(cc.regs[m][i].as_ptr());
         let (vx, vx2) = (_mm_set1_pd(tx), _mm_set1_pd(tx2));
         // `(r3 tx + r2) tx^2 + (r1 tx + r0)` per lane, as `reduce_x`.
         let p: [__m128d; 4] = core::array::from_fn(|m| {
@@ -279,7 +281,7 @@ fn cell_all(cc: &Cell2, tx: f64, tq: f64, first: bool) -> (f64, f64, f64) {
     // SAFETY: as in `cell_values`: SSE2 is baseline on x86_64 and every pair of the 128-byte
     // aligned `Cell2` is 16-byte aligned for `_mm_load_pd` (read through a reference).
     unsafe {
-        let ld = |i: usize, m: usize| _mm_load_pd(cc.rows[i][m].as_ptr());
+        let ld = |i: usize, m: usize| _mm_load_pd(cc.regs[m][i].as_ptr());
         let (vx, vx2) = (_mm_set1_pd(tx), _mm_set1_pd(tx * tx));
         // `[p0, p2]` and `[p1, p3]` of the torque, then of the axial force, as `reduce_x`.
         let p: [__m128d; 4] = core::array::from_fn(|m| {
@@ -317,7 +319,7 @@ fn cell_all(cc: &Cell2, tx: f64, tq: f64, first: bool) -> (f64, f64, f64) {
 #[cfg(any(test, not(target_arch = "x86_64")))]
 #[inline(always)]
 fn cell_all_portable(cc: &Cell2, tx: f64, tq: f64, first: bool) -> (f64, f64, f64) {
-    let p = reduce_x(&cc.rows, tx, tx * tx);
+    let p = reduce_x(&cc.regs, tx, tx * tx);
     let tq2 = tq * tq;
     let (t, dt) = torque_q(&lane(&p, 0), tq, tq2);
     (t, dt, axial_q(&lane(&p, 1), tq, tq2, first))
@@ -330,7 +332,7 @@ use cell_all_portable as cell_all;
 #[cfg(any(test, not(target_arch = "x86_64")))]
 #[inline(always)]
 fn cell_values_portable(cc: &Cell2, tx: f64, tq: f64, first: bool, sign_of: f64) -> [f64; 2] {
-    let p = reduce_x(&cc.rows, tx, tx * tx);
+    let p = reduce_x(&cc.regs, tx, tx * tx);
     let [t, a] = pair_values(&p, tq, tq * tq, first);
     [odd(sign_of.to_bits() & (1 << 63), t), a]
 }
@@ -568,16 +570,6 @@ impl<'a> MapView<'a> {
     #[inline(always)]
     fn cell(&self, x_r: f64, q: f64) -> Cell {
         let g = &self.grid;
-        // x in steps, clamped to the roller travel; a NaN stays NaN (and reaches the result
-        // through the local coordinate).
-        let fx = (x_r - g.x_min) * self.inv_hx;
-        let fx = if fx < 0.0 {
-            0.0
-        } else if fx > self.top_x {
-            self.top_x
-        } else {
-            fx
-        };
         let sign = q.to_bits() & (1 << 63);
         let aq = q.abs();
         let q_in = aq <= g.q_max;
@@ -587,8 +579,7 @@ impl<'a> MapView<'a> {
         } else {
             (g.q_max, aq - g.q_max)
         };
-        let (i, tx) = split(fx, self.last_x);
-        let (j, tq) = split(aq * self.inv_hq, self.last_q);
+        let (i, tx, j, tq) = self.coords(x_r, aq);
         Cell {
             i,
             j,
@@ -598,6 +589,41 @@ impl<'a> MapView<'a> {
             sign,
             in_range: (x_r >= g.x_min) & (x_r <= g.x_max) & q_in,
         }
+    }
+
+    /// Cell indices and local coordinates of `(x_r, aq)` with `0 <= aq <= q_max` (or NaN).
+    #[inline(always)]
+    fn coords(&self, x_r: f64, aq: f64) -> (usize, f64, usize, f64) {
+        // x in steps, clamped to the roller travel; a NaN stays NaN (and reaches the result
+        // through the local coordinate).
+        let fx = (x_r - self.grid.x_min) * self.inv_hx;
+        let fx = if fx < 0.0 {
+            0.0
+        } else if fx > self.top_x {
+            self.top_x
+        } else {
+            fx
+        };
+        let (i, tx) = split(fx, self.last_x);
+        let (j, tq) = split(aq * self.inv_hq, self.last_q);
+        (i, tx, j, tq)
+    }
+
+    /// The fast path's cell of `(x_r, q)`: its coefficients, `tx`, `tq`, whether it is in the
+    /// first q-row, and whether `x_r` is on the grid. `None` beyond `q_max` (NaN included) or
+    /// without cell coefficients: the general path then (a branch, so the fast path carries no
+    /// linear-extension selects).
+    #[inline(always)]
+    fn inside(&self, x_r: f64, q: f64) -> Option<(&'a Cell2, f64, f64, bool, bool)> {
+        let cells = self.cells?;
+        let aq = q.abs();
+        if !(aq <= self.grid.q_max) {
+            return None;
+        }
+        let (i, tx, j, tq) = self.coords(x_r, aq);
+        let g = &self.grid;
+        let x_in = (x_r >= g.x_min) & (x_r <= g.x_max);
+        Some((&cells[i * (g.nq - 1) + j], tx, tq, j == 0, x_in))
     }
 
     /// The Hermite weights of a cell. For an `even` channel (axial force, energy: `f(0) =
@@ -675,6 +701,19 @@ impl<'a> MapView<'a> {
     /// force (what the motor-1 side needs), bit for bit the same two numbers.
     #[inline]
     pub fn torque_stiffness(&self, x_r: f64, q: f64) -> (f64, f64) {
+        match self.inside(x_r, q) {
+            // What the general path gives inside the table (no linear extension).
+            Some((cc, tx, tq, first, _)) => {
+                let (t, k, _) = cell_all(cc, tx, tq, first);
+                (odd(q.to_bits() & (1 << 63), t), k * self.inv_hq)
+            }
+            None => self.torque_stiffness_general(x_r, q),
+        }
+    }
+
+    /// [`torque_stiffness`](Self::torque_stiffness) by the general path.
+    #[inline(never)]
+    fn torque_stiffness_general(&self, x_r: f64, q: f64) -> (f64, f64) {
         let c = self.cell(x_r, q);
         let (t, k) = self.torque_at(&c);
         (odd(c.sign, extend(t, k, c.beyond)), k)
@@ -685,18 +724,26 @@ impl<'a> MapView<'a> {
     /// same numbers. The slopes are evaluated only beyond `q_max` (linear extension).
     #[inline(always)]
     pub fn torque_axial(&self, x_r: f64, q: f64) -> (f64, f64, bool) {
+        match self.inside(x_r, q) {
+            // What the general path gives inside the table, without the slopes.
+            Some((cc, tx, tq, first, x_in)) => {
+                let [t, a] = cell_values(cc, tx, tq, first, q);
+                (t, a, x_in)
+            }
+            None => self.torque_axial_general(x_r, q),
+        }
+    }
+
+    /// [`torque_axial`](Self::torque_axial) by the general path.
+    #[inline(never)]
+    fn torque_axial_general(&self, x_r: f64, q: f64) -> (f64, f64, bool) {
         let c = self.cell(x_r, q);
         let (torque, axial) = match self.cell2(&c) {
-            Some(cc) if c.beyond == 0.0 => {
-                // What `extend` gives inside the table, without its slopes.
-                let [t, a] = cell_values(cc, c.tx, c.tq, c.j == 0, q);
-                (t, a)
-            }
             Some(cc) => {
                 let (tx, tq) = (c.tx, c.tq);
                 let (tx2, tq2) = (tx * tx, tq * tq);
                 let first = c.j == 0;
-                let p = reduce_x(&cc.rows, tx, tx2);
+                let p = reduce_x(&cc.regs, tx, tx2);
                 let [t, a] = pair_values(&p, tq, tq2, first);
                 let (pt, pa) = (lane(&p, 0), lane(&p, 1));
                 let (_, k) = torque_q(&pt, tq, tq2);
@@ -774,17 +821,31 @@ impl<'a> MapView<'a> {
     /// [`lookup`](Self::lookup), always inlined (the batch's loop body).
     #[inline(always)]
     fn lookup_inline(&self, x_r: f64, q: f64) -> Lookup {
+        match self.inside(x_r, q) {
+            // What the general path gives inside the table (no linear extension).
+            Some((cc, tx, tq, first, x_in)) => {
+                let (t, k, a) = cell_all(cc, tx, tq, first);
+                Lookup {
+                    torque: odd(q.to_bits() & (1 << 63), t),
+                    stiffness: k * self.inv_hq,
+                    axial_force: a,
+                    motor2_torque: -self.eta * a,
+                    in_range: x_in,
+                }
+            }
+            None => self.lookup_general(x_r, q),
+        }
+    }
+
+    /// [`lookup`](Self::lookup) by the general path.
+    #[inline(never)]
+    fn lookup_general(&self, x_r: f64, q: f64) -> Lookup {
         let c = self.cell(x_r, q);
         let (t, k, a, ad) = match self.cell2(&c) {
-            // Inside the table (no slopes for the linear extension).
-            Some(cc) if c.beyond == 0.0 => {
-                let (t, k, a) = cell_all(cc, c.tx, c.tq, c.j == 0);
-                (t, k * self.inv_hq, a, 0.0)
-            }
             Some(cc) => {
                 // One x reduction serves both channels.
                 let (tq, tq2) = (c.tq, c.tq * c.tq);
-                let p = reduce_x(&cc.rows, c.tx, c.tx * c.tx);
+                let p = reduce_x(&cc.regs, c.tx, c.tx * c.tx);
                 let (t, k) = torque_q(&lane(&p, 0), tq, tq2);
                 let pa = lane(&p, 1);
                 let first = c.j == 0;
@@ -1058,7 +1119,7 @@ impl TorqueMap {
                 let t = patch(&torque, &grid, i, j, false);
                 let a = patch(&axial, &grid, i, j, true);
                 let mut c = Cell2 {
-                    rows: [[[0.0; 2]; 4]; 4],
+                    regs: [[[0.0; 2]; 4]; 4],
                 };
                 for ix in 0..4 {
                     let a3 = if j == 0 {
@@ -1070,7 +1131,10 @@ impl TorqueMap {
                         a[ix][3]
                     };
                     let (t, a) = (&t[ix], &a[ix]);
-                    c.rows[ix] = [[t[0], t[2]], [t[1], t[3]], [a[0], a[2]], [a[1], a3]];
+                    let r = [[t[0], t[2]], [t[1], t[3]], [a[0], a[2]], [a[1], a3]];
+                    for (m, v) in r.into_iter().enumerate() {
+                        c.regs[m][ix] = v;
+                    }
                 }
                 cells.push(c);
             }
@@ -1343,6 +1407,45 @@ mod tests {
                 assert_eq!(bits(got.1), bits(want.1), "{ctx:?}");
                 assert_eq!(got.2, want.2, "{ctx:?}");
             }
+        }
+    }
+
+    /// The fast paths inside the table (`inside`, SSE2 on x86_64) give the general paths'
+    /// numbers bit for bit, at random points, on node lines and at the edges of the table.
+    #[test]
+    fn fast_paths_agree_with_the_general_paths_bit_for_bit() {
+        let map = small_map(12, 10);
+        let (view, g) = (map.view(), map.grid());
+        let mut next = rng(3);
+        let mut pts = Vec::new();
+        for _ in 0..20_000 {
+            let x = g.x_min - 0.002 + (g.x_max - g.x_min + 0.004) * next();
+            pts.push((x, (2.2 * next() - 1.1) * g.q_max));
+            let (i, j) = ((next() * 12.0) as usize, (next() * 10.0) as usize);
+            pts.push((
+                g.x(i.min(11)),
+                g.q(j.min(9)) * if j % 2 == 0 { 1.0 } else { -1.0 },
+            ));
+        }
+        for q in [0.0, -0.0, g.q_max, -g.q_max] {
+            for x in [g.x_min, g.x_max, g.x(1)] {
+                pts.push((x, q));
+            }
+        }
+        for &(x, q) in &pts {
+            let (a, b) = (view.lookup(x, q), view.lookup_general(x, q));
+            let ctx = (x, q, a, b);
+            assert_eq!(bits(a.torque), bits(b.torque), "{ctx:?}");
+            assert_eq!(bits(a.stiffness), bits(b.stiffness), "{ctx:?}");
+            assert_eq!(bits(a.axial_force), bits(b.axial_force), "{ctx:?}");
+            assert_eq!(bits(a.motor2_torque), bits(b.motor2_torque), "{ctx:?}");
+            assert_eq!(a.in_range, b.in_range, "{ctx:?}");
+            let (t, k) = view.torque_stiffness(x, q);
+            let (t2, k2) = view.torque_stiffness_general(x, q);
+            assert_eq!((bits(t), bits(k)), (bits(t2), bits(k2)), "{ctx:?}");
+            let (t, f, r) = view.torque_axial(x, q);
+            let (t2, f2, r2) = view.torque_axial_general(x, q);
+            assert_eq!((bits(t), bits(f), r), (bits(t2), bits(f2), r2), "{ctx:?}");
         }
     }
 
