@@ -609,21 +609,25 @@ impl<'a> MapView<'a> {
         (i, tx, j, tq)
     }
 
-    /// The fast path's cell of `(x_r, q)`: its coefficients, `tx`, `tq`, whether it is in the
-    /// first q-row, and whether `x_r` is on the grid. `None` beyond `q_max` (NaN included) or
-    /// without cell coefficients: the general path then (a branch, so the fast path carries no
-    /// linear-extension selects).
+    /// The fast path's cell of `(x_r, q)` inside the table: its coefficients, `tx`, `tq` (as
+    /// [`cell`](Self::cell) gives them) and whether it is in the first q-row. `None` off the
+    /// roller travel, beyond `q_max` (NaN included) or without cell coefficients: the general
+    /// path then (one branch, so the fast path carries neither the clamp nor the linear
+    /// extension's selects, and its `in_range` is true).
     #[inline(always)]
-    fn inside(&self, x_r: f64, q: f64) -> Option<(&'a Cell2, f64, f64, bool, bool)> {
+    fn inside(&self, x_r: f64, q: f64) -> Option<(&'a Cell2, f64, f64, bool)> {
         let cells = self.cells?;
+        let g = &self.grid;
         let aq = q.abs();
-        if !(aq <= self.grid.q_max) {
+        if !((aq <= g.q_max) & (x_r >= g.x_min) & (x_r <= g.x_max)) {
             return None;
         }
-        let (i, tx, j, tq) = self.coords(x_r, aq);
-        let g = &self.grid;
-        let x_in = (x_r >= g.x_min) & (x_r <= g.x_max);
-        Some((&cells[i * (g.nq - 1) + j], tx, tq, j == 0, x_in))
+        // `x_r >= x_min` makes `fx >= +0`, so `cell`'s clamp is only the upper one here.
+        let fx = (x_r - g.x_min) * self.inv_hx;
+        let fx = if fx > self.top_x { self.top_x } else { fx };
+        let (i, tx) = split(fx, self.last_x);
+        let (j, tq) = split(aq * self.inv_hq, self.last_q);
+        Some((&cells[i * (g.nq - 1) + j], tx, tq, j == 0))
     }
 
     /// The Hermite weights of a cell. For an `even` channel (axial force, energy: `f(0) =
@@ -703,7 +707,7 @@ impl<'a> MapView<'a> {
     pub fn torque_stiffness(&self, x_r: f64, q: f64) -> (f64, f64) {
         match self.inside(x_r, q) {
             // What the general path gives inside the table (no linear extension).
-            Some((cc, tx, tq, first, _)) => {
+            Some((cc, tx, tq, first)) => {
                 let (t, k, _) = cell_all(cc, tx, tq, first);
                 (odd(q.to_bits() & (1 << 63), t), k * self.inv_hq)
             }
@@ -726,9 +730,9 @@ impl<'a> MapView<'a> {
     pub fn torque_axial(&self, x_r: f64, q: f64) -> (f64, f64, bool) {
         match self.inside(x_r, q) {
             // What the general path gives inside the table, without the slopes.
-            Some((cc, tx, tq, first, x_in)) => {
+            Some((cc, tx, tq, first)) => {
                 let [t, a] = cell_values(cc, tx, tq, first, q);
-                (t, a, x_in)
+                (t, a, true)
             }
             None => self.torque_axial_general(x_r, q),
         }
@@ -823,14 +827,14 @@ impl<'a> MapView<'a> {
     fn lookup_inline(&self, x_r: f64, q: f64) -> Lookup {
         match self.inside(x_r, q) {
             // What the general path gives inside the table (no linear extension).
-            Some((cc, tx, tq, first, x_in)) => {
+            Some((cc, tx, tq, first)) => {
                 let (t, k, a) = cell_all(cc, tx, tq, first);
                 Lookup {
                     torque: odd(q.to_bits() & (1 << 63), t),
                     stiffness: k * self.inv_hq,
                     axial_force: a,
                     motor2_torque: -self.eta * a,
-                    in_range: x_in,
+                    in_range: true,
                 }
             }
             None => self.lookup_general(x_r, q),
