@@ -225,8 +225,8 @@ fn pair_values(p: &[[f64; 2]; 4], tq: f64, tq2: f64, first: bool) -> [f64; 2] {
 /// coefficients lane by lane (two loads and a shuffle per register, ~10 more instructions per
 /// lookup) and moved the torque through an integer register for its sign. The portable
 /// version elsewhere, and in tests on x86_64.
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code, unused_unsafe)]
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+#[allow(unsafe_code)]
 #[inline(always)]
 fn cell_values(cc: &Cell2, tx: f64, tq: f64, first: bool, sign_of: f64) -> [f64; 2] {
     use core::arch::x86_64::{
@@ -235,8 +235,8 @@ fn cell_values(cc: &Cell2, tx: f64, tq: f64, first: bool, sign_of: f64) -> [f64;
     };
     let (tx2, tq2) = (tx * tx, tq * tq);
     let mut out = [0.0; 2];
-    // SAFETY: SSE2 is part of the x86_64 baseline, so the intrinsics exist on every x86_64
-    // target; `Cell2` is aligned to 128 bytes, so each `[f64; 2]` pair of `regs` is 16-byte
+    // SAFETY: the cfg above compiles this only where the target enables SSE2 (the x86_64
+    // baseline; a soft-float target such as x86_64-unknown-none takes the portable version); `Cell2` is aligned to 128 bytes, so each `[f64; 2]` pair of `regs` is 16-byte
     // aligned as `_mm_load_pd` requires, and the pointers come from references (valid for
     // reads of 16 bytes); `out` is two writable f64 for `_mm_storeu_pd` (no alignment needed).
     unsafe {
@@ -270,15 +270,15 @@ fn cell_values(cc: &Cell2, tx: f64, tq: f64, first: bool, sign_of: f64) -> [f64;
 /// [`torque_q`] and [`axial_q`], bit for bit, written with SSE2 intrinsics on x86_64 like
 /// [`cell_values`] (left to itself, the compiler regathered the coefficients lane by lane).
 /// A caller that drops the axial force gets the torque-only code (the compiler removes it).
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code, unused_unsafe)]
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+#[allow(unsafe_code)]
 #[inline(always)]
 fn cell_all(cc: &Cell2, tx: f64, tq: f64, first: bool) -> (f64, f64, f64) {
     use core::arch::x86_64::{
         __m128d, _mm_add_pd, _mm_add_sd, _mm_cvtsd_f64, _mm_load_pd, _mm_mul_pd, _mm_mul_sd,
         _mm_set1_pd, _mm_set_pd, _mm_set_sd, _mm_unpackhi_pd, _mm_unpacklo_pd,
     };
-    // SAFETY: as in `cell_values`: SSE2 is baseline on x86_64 and every pair of the 128-byte
+    // SAFETY: as in `cell_values`: the cfg above guarantees SSE2 and every pair of the 128-byte
     // aligned `Cell2` is 16-byte aligned for `_mm_load_pd` (read through a reference).
     unsafe {
         let ld = |i: usize, m: usize| _mm_load_pd(cc.regs[m][i].as_ptr());
@@ -316,7 +316,7 @@ fn cell_all(cc: &Cell2, tx: f64, tq: f64, first: bool) -> (f64, f64, f64) {
 }
 
 /// Portable [`cell_all`].
-#[cfg(any(test, not(target_arch = "x86_64")))]
+#[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
 #[inline(always)]
 fn cell_all_portable(cc: &Cell2, tx: f64, tq: f64, first: bool) -> (f64, f64, f64) {
     let p = reduce_x(&cc.regs, tx, tx * tx);
@@ -325,11 +325,11 @@ fn cell_all_portable(cc: &Cell2, tx: f64, tq: f64, first: bool) -> (f64, f64, f6
     (t, dt, axial_q(&lane(&p, 1), tq, tq2, first))
 }
 
-#[cfg(not(target_arch = "x86_64"))]
+#[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
 use cell_all_portable as cell_all;
 
 /// Portable [`cell_values`] (the same operations in the same order).
-#[cfg(any(test, not(target_arch = "x86_64")))]
+#[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
 #[inline(always)]
 fn cell_values_portable(cc: &Cell2, tx: f64, tq: f64, first: bool, sign_of: f64) -> [f64; 2] {
     let p = reduce_x(&cc.regs, tx, tx * tx);
@@ -337,7 +337,7 @@ fn cell_values_portable(cc: &Cell2, tx: f64, tq: f64, first: bool, sign_of: f64)
     [odd(sign_of.to_bits() & (1 << 63), t), a]
 }
 
-#[cfg(not(target_arch = "x86_64"))]
+#[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
 use cell_values_portable as cell_values;
 
 /// How many points ahead [`MapView::lookup_into`] prefetches: enough lookups (~30 ns each) to
@@ -346,22 +346,23 @@ const PREFETCH_AHEAD: usize = 8;
 
 /// Prefetch the four 64-byte lines of a cell (`_mm_prefetch`, SSE, part of the x86_64
 /// baseline): a hint, which changes no result.
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code, unused_unsafe)]
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+#[allow(unsafe_code)]
 #[inline(always)]
 fn prefetch_cell(cc: &Cell2) {
     use core::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
     let p = (cc as *const Cell2).cast::<i8>();
     for line in 0..core::mem::size_of::<Cell2>() / 64 {
-        // SAFETY: SSE is part of the x86_64 baseline; a prefetch reads nothing and cannot fault,
-        // and the address is inside the referenced cell (`wrapping_add` stays in bounds).
+        // SAFETY: compiled only where the target enables SSE2 (and so SSE; the cfg above); a
+        // prefetch reads nothing and cannot fault, and the offsets are < size_of::<Cell2>(), so
+        // the address stays inside the referenced cell.
         unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(64 * line)) };
     }
 }
 
 /// The portable [`prefetch_cell`]: nothing (the batch gives the same results, without the
 /// overlap of memory accesses).
-#[cfg(not(target_arch = "x86_64"))]
+#[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
 #[inline(always)]
 fn prefetch_cell(_: &Cell2) {}
 
