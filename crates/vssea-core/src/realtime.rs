@@ -16,8 +16,9 @@
 //! default (`/proc/sys/kernel/sched_rt_runtime_us`), so a loop that never sleeps cannot lock
 //! the machine up; the runner and the emulator sleep most of each period anyway.
 
-// The three libc calls below are the whole unsafe surface; each is a plain POSIX call on the
-// calling thread with a valid, initialised argument.
+// The pthread_getschedparam / pthread_setschedparam calls (and zero-initialised sched_param
+// values) below are the whole unsafe surface; each is a plain POSIX call on the calling thread
+// with valid, initialised arguments.
 #![allow(unsafe_code)]
 
 use core::fmt;
@@ -69,7 +70,7 @@ impl fmt::Display for RealtimeStatus {
             RealtimeStatus::Refused { errno } => write!(
                 f,
                 "real-time priority refused by the OS (errno {errno}{}): normal scheduling",
-                if *errno == 1 {
+                if is_eperm(*errno) {
                     ", EPERM: needs CAP_SYS_NICE or an RLIMIT_RTPRIO of at least the priority"
                 } else {
                     ""
@@ -80,6 +81,16 @@ impl fmt::Display for RealtimeStatus {
             }
         }
     }
+}
+
+#[cfg(unix)]
+fn is_eperm(errno: i32) -> bool {
+    errno == libc::EPERM
+}
+
+#[cfg(not(unix))]
+fn is_eperm(_: i32) -> bool {
+    false
 }
 
 /// The calling thread under `SCHED_FIFO` while this lives (see the module docs).
@@ -182,7 +193,7 @@ pub fn current_policy() -> Option<(i32, i32)> {
     (got == 0).then_some((policy, param.sched_priority))
 }
 
-#[cfg(test)]
+#[cfg(all(test, unix))]
 mod tests {
     use super::*;
     use std::string::ToString;

@@ -876,23 +876,33 @@ impl UdpHardware {
 
     /// Follow the device's clock with the frame `seq` taken at `at` (see
     /// [`Backend::epoch`] for this backend): a frame that came before its due time moves the
-    /// schedule earlier at once (a frame cannot arrive before it is sent: the estimate was
-    /// late); a window of [`PHASE_WINDOW`] frames that all came more than [`PHASE_SLACK`]
-    /// after theirs moves it later by at most [`PHASE_MAX_STEP`].
-    fn track_phase(&mut self, seq: u32, at: Instant) {
+    /// schedule earlier (a frame cannot arrive before it is sent: the estimate was late), by at
+    /// most half a period per frame (a jump in the device's numbering cannot shift the schedule
+    /// by periods at once); a window of [`PHASE_WINDOW`] frames the read waited for (`waited`:
+    /// the frame arrived during the read, so `at` is its arrival, not the host's late wake-up)
+    /// that all came more than [`PHASE_SLACK`] after their due times moves it later by at most
+    /// [`PHASE_MAX_STEP`].
+    fn track_phase(&mut self, seq: u32, at: Instant, waited: bool) {
         let Some(epoch) = self.epoch else { return };
         let index = i64::from(seq.wrapping_sub(self.epoch_seq) as i32);
-        let step = Duration::from_nanos(self.period.as_nanos() as u64 * index.unsigned_abs());
+        let step = Duration::from_nanos(
+            (self.period.as_nanos() as u64).saturating_mul(index.unsigned_abs()),
+        );
         let due = if index >= 0 {
-            epoch + step
+            epoch.checked_add(step)
         } else {
-            epoch.checked_sub(step).unwrap_or(epoch)
+            epoch.checked_sub(step)
         };
+        let Some(due) = due else { return };
         if at < due {
-            self.epoch = Some(epoch - (due - at));
+            let shift = (due - at).min(self.period / 2);
+            self.epoch = Some(epoch.checked_sub(shift).unwrap_or(epoch));
             self.stats.phase_earlier += 1;
             self.window_min = None;
             self.window_frames = 0;
+            return;
+        }
+        if !waited {
             return;
         }
         let off = at - due;
@@ -949,12 +959,19 @@ impl UdpHardware {
 impl Hardware for UdpHardware {
     fn read(&mut self) -> Sensors {
         self.tick += 1;
-        let deadline = Instant::now() + self.timeout;
+        let begun = Instant::now();
+        let deadline = begun + self.timeout;
         let before = self.last_device_seq;
         let mut buf = [0u8; 2048];
         let mut newest = None;
+        // When the newest frame was taken, and whether the read waited for it (it arrived more
+        // than a poll after the read began, so `at` is its arrival).
+        let mut at = begun;
+        let mut waited = false;
         while let Ok(Some((n, _))) = recv_until(&self.socket, &mut buf, deadline) {
             if let Some(f) = self.take(&buf[..n]) {
+                at = Instant::now();
+                waited = at - begun > POLL;
                 newest = Some(f);
                 break;
             }
@@ -966,6 +983,8 @@ impl Hardware for UdpHardware {
                 if let Some(f) = self.take(&buf[..n]) {
                     self.stats.superseded += 1;
                     newest = Some(f);
+                    at = Instant::now();
+                    waited = false;
                 }
             }
         }
@@ -981,7 +1000,7 @@ impl Hardware for UdpHardware {
                 let tick = self.last.tick + step;
                 self.last = self.decoder.sample(tick, &f);
                 if let Some(seq) = self.last_device_seq {
-                    self.track_phase(seq, Instant::now());
+                    self.track_phase(seq, at, waited);
                 }
                 self.last
             }
@@ -1221,7 +1240,7 @@ mod tests {
         let t = Instant::now();
         let mut hw = host_at(t + us(10_000), 100);
         // Frame 105 is due at t + 15 ms; it came 300 us before.
-        hw.track_phase(105, t + us(15_000) - us(300));
+        hw.track_phase(105, t + us(15_000) - us(300), true);
         assert_eq!(hw.epoch(), Some(t + us(10_000) - us(300)));
         assert_eq!(hw.stats().phase_earlier, 1);
         // On time from then on: nothing moves (and less than PHASE_SLACK late never does).
@@ -1230,9 +1249,36 @@ mod tests {
             hw.track_phase(
                 seq,
                 t + us(9_700) + us(1000 * u64::from(seq - 100)) + us(40),
+                true,
             );
         }
         assert_eq!(hw.epoch(), Some(t + us(9_700)));
+        assert_eq!(hw.stats().phase_later, 0);
+    }
+
+    #[test]
+    fn an_earlier_correction_is_at_most_half_a_period_per_frame() {
+        // A frame 5 periods before its due time (a jump in the device's numbering) moves the
+        // schedule by half a period, not five periods; the next ones continue the correction.
+        let t = Instant::now() + us(100_000);
+        let mut hw = host_at(t, 0);
+        hw.track_phase(10, t + us(10_000) - us(5_000), true);
+        assert_eq!(hw.epoch(), Some(t - us(500)));
+        hw.track_phase(11, t + us(11_000) - us(5_000), true);
+        assert_eq!(hw.epoch(), Some(t - us(1_000)));
+        assert_eq!(hw.stats().phase_earlier, 2);
+    }
+
+    #[test]
+    fn frames_that_were_already_waiting_do_not_move_the_schedule_later() {
+        // The host woke late and found the frames waiting: their `at` is its own wake-up, not
+        // their arrival, so a whole window of them says nothing about the device's clock.
+        let t = Instant::now();
+        let mut hw = host_at(t, 0);
+        for i in 0..(3 * PHASE_WINDOW) {
+            hw.track_phase(i, t + us(1000 * u64::from(i) + 400), false);
+        }
+        assert_eq!(hw.epoch(), Some(t));
         assert_eq!(hw.stats().phase_later, 0);
     }
 
@@ -1246,7 +1292,7 @@ mod tests {
         let mut moved = std::vec::Vec::new();
         for i in 0..(10 * PHASE_WINDOW) {
             let before = hw.epoch().unwrap();
-            hw.track_phase(i, t + us(1001 * u64::from(i)));
+            hw.track_phase(i, t + us(1001 * u64::from(i)), true);
             let after = hw.epoch().unwrap();
             assert!(after >= before && after - before <= PHASE_MAX_STEP);
             if after != before {
@@ -1274,11 +1320,11 @@ mod tests {
         let mut hw = host_at(t, 0);
         for i in 0..PHASE_WINDOW {
             let late = if i == 77 { 0 } else { 400 };
-            hw.track_phase(i, t + us(1000 * u64::from(i) + late));
+            hw.track_phase(i, t + us(1000 * u64::from(i) + late), true);
         }
         assert_eq!(hw.epoch(), Some(t));
         for i in PHASE_WINDOW..(2 * PHASE_WINDOW) {
-            hw.track_phase(i, t + us(1000 * u64::from(i) + 400));
+            hw.track_phase(i, t + us(1000 * u64::from(i) + 400), true);
         }
         assert_eq!(hw.epoch(), Some(t + PHASE_MAX_STEP));
         assert_eq!(hw.stats().phase_later, 1);
