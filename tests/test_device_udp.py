@@ -8,16 +8,20 @@ device's (faulty) link and is there either taken, lost, rejected or dropped.
 
 The comparisons with the pure simulation (``fig11_stiff_slow``: the link follows 2 pi (1 - cos)
 at 0.1 Hz on the stiff spring) are about the runner and the link, not about the machine. When the
-VM takes a CPU away for whole periods (the runner then skips deadlines; the device holds the last
-command), the link moves by what the held commands did: 0.04-0.048 rad was seen at 1-3 % missed
-deadlines, which is the machine's doing. After such a stall the link PID pulls the link back onto
-the reference, so the check is made where the run is *settled*: at every fresh tick at least
-:data:`RECOVERY_S` (0.2 s) after the last stall (from the start until the first one, too): a
-skipped deadline (the host stalled) or :data:`STALL_STALE` (3) stale readings in a row (the
-device stalled and sent nothing, or the link lost that many frames in a row; a single lost frame
-is one held period, compared). Measured on this machine (12 runs of 2 s and 10 s, no fault and each injected fault, up to
-5 % missed deadlines under a parallel build): settled ticks stayed within 4.1e-3 rad of the
-simulation (encoder resolution 1.6e-4 rad; median 0), so :data:`TOL_SETTLED` is 1e-2 rad. A run
+VM takes a CPU away for whole periods (the runner then skips deadlines; the device holds the
+last command), the link moves by what the held commands did: up to 0.07 rad was seen, which is
+the machine's doing and is in the log tick by tick. After such a stall the link PID pulls the
+link back onto the reference, so the check is made where the run is *settled*: at every fresh
+tick at least :data:`RECOVERY_S` (0.2 s) after the last stall (from the start until the first
+one, too). A stall is a skipped deadline (the host stalled), :data:`STALL_STALE` (3) stale
+readings in a row, or a reading more than 3 device periods after the last one taken
+(``sample_tick``: the device stalled and then ran its late periods back to back on held
+commands, or the link lost 3 frames in a row); a lost frame or two are held periods, compared.
+Measured on this machine (over 30 runs of 2 s, 5 s and 10 s, no fault and each injected fault,
+up to 5 % skipped deadlines under a parallel build): settled ticks stayed within 4.9e-3 rad of
+the simulation with both loops under SCHED_FIFO (median 0; the link encoder's resolution is
+1.6e-4 rad) and within 1.2e-2 rad under the normal policy, so :data:`TOL_SETTLED` is 2e-2 rad,
+which a wrong calibration, sign or a dead controller exceeds by far (the swing is 2 pi). A run
 with fewer than :data:`MIN_SETTLED` of its ticks settled is tried again (up to three runs, each
 checked for its end state and accounting); if none settles, the comparison is skipped, saying
 what each run missed. ``vssea emulate --experiment`` holds its world clock (plant, load profile)
@@ -89,10 +93,15 @@ def _device(address, **kw):
 
 def _settled(r: D.DeviceResult, dt: float = 1e-3) -> np.ndarray:
     """Fresh ticks at least :data:`RECOVERY_S` after the last stall: a skipped deadline (the host
-    stalled) or :data:`STALL_STALE` stale readings in a row (the device stalled, or the link lost
-    that many frames in a row); see the module docs."""
+    stalled), :data:`STALL_STALE` stale readings in a row, or a reading more than :data:`STALL_STALE`
+    device periods after the last one taken (the device stalled and then ran its late periods
+    back to back on held commands, or the link lost that many frames in a row); see the module
+    docs."""
     k = np.arange(r.rows)
-    stall = (r["missed"] == 1) | (np.nan_to_num(r["stale_in_row"]) >= STALL_STALE)
+    taken = np.where(r["fresh"] == 1, r["sample_tick"], np.nan)
+    last_taken = np.fmax.accumulate(np.r_[np.nan, taken[:-1]])  # the sample index before each tick
+    step = np.nan_to_num(taken - last_taken, nan=0.0)
+    stall = (r["missed"] == 1) | (np.nan_to_num(r["stale_in_row"]) >= STALL_STALE) | (step > STALL_STALE)
     last = np.maximum.accumulate(np.where(stall, k, -(10**9)))
     return (r["fresh"] == 1) & (k - last >= round(RECOVERY_S / dt))
 

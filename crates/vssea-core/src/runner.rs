@@ -197,7 +197,7 @@ macro_rules! run_channels {
 }
 
 /// Number of run-log channels.
-pub const RUN_CHANNEL_COUNT: usize = 41;
+pub const RUN_CHANNEL_COUNT: usize = 42;
 
 run_channels! {
     tick = "tick", "1", "Scheduled tick k";
@@ -212,6 +212,7 @@ run_channels! {
     missed = "missed", "0/1", "The deadline was skipped (the row's data is NaN)";
     missed_total = "missed_total", "1", "Missed deadlines so far";
     fresh = "fresh", "0/1", "The reading was a new sample";
+    sample_tick = "sample_tick", "1", "The reading's sample index on the backend's clock: the device's periods since its first frame taken (a step over 1 from the last reading: the device ran periods the host did not see), the tick for the simulated actuator; NaN if missed";
     meas_q_g = "meas_q_g", "rad", "Gear angle from the motor-1 encoder";
     meas_q_l = "meas_q_l", "rad", "Link angle from the link encoder";
     meas_q_m2 = "meas_q_m2", "rad", "Motor-2 angle from its encoder";
@@ -312,6 +313,7 @@ impl TickRow {
             Some(r) => {
                 let s = &r.sensors;
                 self.fresh = f64::from(u8::from(r.fresh));
+                self.sample_tick = s.tick as f64;
                 self.meas_q_g = s.q_g;
                 self.meas_q_l = s.q_l;
                 self.meas_q_m2 = s.q_m2;
@@ -330,6 +332,7 @@ impl TickRow {
             }
             None => {
                 for v in [
+                    &mut self.sample_tick,
                     &mut self.meas_q_g,
                     &mut self.meas_q_l,
                     &mut self.meas_q_m2,
@@ -729,6 +732,7 @@ impl TickRow {
             missed,
             missed_total,
             fresh,
+            sample_tick,
             meas_q_g,
             meas_q_l,
             meas_q_m2,
@@ -772,6 +776,7 @@ impl TickRow {
             missed,
             missed_total,
             fresh,
+            sample_tick,
             meas_q_g,
             meas_q_l,
             meas_q_m2,
