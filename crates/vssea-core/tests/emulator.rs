@@ -15,7 +15,6 @@
 //! 2-core machine can stall a thread for tens of ms) and a silence that trips the watchdog
 //! only gets more certain on a slower machine.
 
-use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 use vssea_core::control::{Commands, Mode, Motor2Mode};
 use vssea_core::dynamics::SpringModel;
@@ -29,7 +28,7 @@ use vssea_core::ActuatorConfig;
 mod loopback;
 
 /// One at a time: each test runs an emulator in real time.
-use loopback::{StopOnDrop, REAL_TIME};
+use loopback::{with_emulator, REAL_TIME};
 
 fn world(cfg: &ActuatorConfig) -> Scenario<'static> {
     let mut sc = Scenario::new(cfg, Mode::GearPosition, 1.0);
@@ -88,20 +87,14 @@ fn a_new_host_address_starts_a_new_session_and_the_latch_stays() {
         watchdog_timeout_us: 20_000,
         ..EmulatorOptions::default()
     };
-    let mut emu = Emulator::bind(
+    let emu = Emulator::bind(
         simulated_backend(&cfg, None, &sc).unwrap(),
         "127.0.0.1:0",
         opts,
     )
     .unwrap();
     let addr = emu.local_addr().unwrap();
-    let stop = AtomicBool::new(false);
-    let sessions = std::thread::scope(|s| {
-        let dev = s.spawn(|| {
-            emu.run(None, &stop).unwrap();
-            emu
-        });
-        let guard = StopOnDrop(&stop);
+    let ((), emu) = with_emulator(emu, None, || {
         // Host A: 300 frames (its sequence far past 1), then it enables motor 1 and dies.
         let mut a = host(&cfg, addr);
         assert!(a.wait_for_device(Duration::from_secs(2)).unwrap());
@@ -149,10 +142,8 @@ fn a_new_host_address_starts_a_new_session_and_the_latch_stays() {
         }
         assert!(enabled, "host B enables after its reset");
         b.stop();
-        drop(guard);
-        dev.join().unwrap().sessions()
     });
-    assert_eq!(sessions, 2);
+    assert_eq!(emu.sessions(), 2);
 }
 
 #[test]
@@ -167,20 +158,14 @@ fn the_world_clock_waits_for_the_first_enabling_command() {
         hold_until_enabled: true,
         ..EmulatorOptions::default()
     };
-    let mut emu = Emulator::bind(
+    let emu = Emulator::bind(
         simulated_backend(&cfg, None, &sc).unwrap(),
         "127.0.0.1:0",
         opts,
     )
     .unwrap();
     let addr = emu.local_addr().unwrap();
-    let stop = AtomicBool::new(false);
-    let emu = std::thread::scope(|s| {
-        let dev = s.spawn(|| {
-            emu.run(None, &stop).unwrap();
-            emu
-        });
-        let guard = StopOnDrop(&stop);
+    let ((), emu) = with_emulator(emu, None, || {
         let mut h = host(&cfg, addr);
         assert!(h.wait_for_device(Duration::from_secs(2)).unwrap());
         // Disabling commands and reads for a while: the world is sampled, never stepped.
@@ -203,8 +188,6 @@ fn the_world_clock_waits_for_the_first_enabling_command() {
             moved = h.fresh() && s.counts[1] != first.counts[1];
         }
         assert!(moved, "the load moves the link once the clock runs");
-        drop(guard);
-        dev.join().unwrap()
     });
     assert!(emu.held_periods() >= 100, "{}", emu.held_periods());
     assert!(emu.world_ticks() > 0);

@@ -324,15 +324,12 @@ fn a_tripped_watchdog_stays_latched_until_reset() {
         watchdog_timeout_us: 30_000,
         ..EmulatorOptions::default()
     };
-    let mut emu = vssea_core::udp::Emulator::bind(device, "127.0.0.1:0", opts).unwrap();
+    let emu = vssea_core::udp::Emulator::bind(device, "127.0.0.1:0", opts).unwrap();
     let addr = emu.local_addr().unwrap();
     let cal = Calibration::from_config(&cfg).unwrap();
     let dec = SensorDecoder::new(&cfg, &cal, 50.0, 1e-3).unwrap();
     let mut hw = UdpHardware::connect(addr, dec, Duration::from_millis(20)).unwrap();
-    let stop = std::sync::atomic::AtomicBool::new(false);
-    std::thread::scope(|s| {
-        let dev = s.spawn(|| emu.run(None, &stop).unwrap());
-        let _stop = StopOnDrop(&stop);
+    with_emulator(emu, None, || {
         let cmd = Commands {
             i_m1: 0.5,
             i_m2: 0.0,
@@ -358,16 +355,5 @@ fn a_tripped_watchdog_stays_latched_until_reset() {
         assert!(st.contains(DeviceStatus::ENABLED), "{st:?}");
         assert!(!st.contains(DeviceStatus::WATCHDOG_TRIPPED), "{st:?}");
         hw.safe_stop();
-        drop(_stop);
-        dev.join().unwrap();
     });
-}
-
-/// Stops the emulator thread when dropped (also by a failed assertion).
-struct StopOnDrop<'a>(&'a std::sync::atomic::AtomicBool);
-
-impl Drop for StopOnDrop<'_> {
-    fn drop(&mut self) {
-        self.0.store(true, std::sync::atomic::Ordering::Relaxed);
-    }
 }

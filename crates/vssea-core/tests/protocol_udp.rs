@@ -42,19 +42,11 @@ fn device(cfg: &ActuatorConfig, sc: &Scenario<'static>) -> SimulatedHardware<'st
     SimulatedHardware::new(plant, sensors, sc.load)
 }
 
-/// The tests here run in real time; run them one at a time so they do not steal each
-/// other's deadlines.
-static REAL_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+#[path = "common/loopback.rs"]
+mod loopback;
 
-/// Stops the emulator thread when the test body ends, also by a failed assertion (a scoped
-/// thread that never ends would hang the test instead of failing it).
-struct StopOnDrop<'a>(&'a AtomicBool);
-
-impl Drop for StopOnDrop<'_> {
-    fn drop(&mut self) {
-        self.0.store(true, std::sync::atomic::Ordering::Relaxed);
-    }
-}
+/// One at a time: each test runs an emulator in real time.
+use loopback::{with_emulator, REAL_TIME};
 
 fn host(cfg: &ActuatorConfig, sc: &Scenario<'_>, addr: std::net::SocketAddr) -> UdpHardware {
     let cal = Calibration::from_config(cfg).unwrap();
@@ -136,15 +128,11 @@ fn the_device_watchdog_zeroes_and_latches() {
     let _serial = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let cfg = ActuatorConfig::paper_prototype();
     let sc = scenario(&cfg, 1.0);
-    let stop = AtomicBool::new(false);
-    let mut emu =
-        Emulator::bind(device(&cfg, &sc), "127.0.0.1:0", EmulatorOptions::default()).unwrap();
+    let emu = Emulator::bind(device(&cfg, &sc), "127.0.0.1:0", EmulatorOptions::default()).unwrap();
     let addr = emu.local_addr().unwrap();
     let mut hw = host(&cfg, &sc, addr);
     hw.set_enabled(true);
-    std::thread::scope(|s| {
-        let device = s.spawn(|| emu.run(None, &stop).unwrap());
-        let _stop = StopOnDrop(&stop);
+    let ((), emu) = with_emulator(emu, None, || {
         let cmd = Commands {
             i_m1: 0.5,
             i_m2: 0.0,
@@ -190,8 +178,6 @@ fn the_device_watchdog_zeroes_and_latches() {
                 break;
             }
         }
-        drop(_stop);
-        device.join().unwrap();
     });
     assert_eq!(emu.applied(), Commands::default());
     assert!(emu.hardware().last_step().currents == [0.0, 0.0]);

@@ -8,7 +8,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 use vssea_core::control::Mode;
 use vssea_core::dynamics::SpringModel;
-use vssea_core::hardware::{Backend, SimulatedHardware};
+use vssea_core::hardware::{Backend, Hardware, SimulatedHardware};
 use vssea_core::profile::Profile;
 use vssea_core::protocol::{Calibration, SensorDecoder};
 use vssea_core::runner::{self, simulated_backend, RunLog, RunOptions};
@@ -60,12 +60,32 @@ pub struct Outcome {
 }
 
 /// Stops the emulator thread when dropped (also by a failed assertion).
-pub struct StopOnDrop<'a>(pub &'a AtomicBool);
+struct StopOnDrop<'a>(pub &'a AtomicBool);
 
 impl Drop for StopOnDrop<'_> {
     fn drop(&mut self) {
         self.0.store(true, Ordering::Relaxed);
     }
+}
+
+/// Run `emu` in a thread (for `periods` periods, `None`: until `body` is done) while `body`
+/// runs here; then stop it (also when `body` panics) and hand it back with `body`'s result.
+pub fn with_emulator<H: Hardware + Send, T>(
+    mut emu: Emulator<H>,
+    periods: Option<u64>,
+    body: impl FnOnce() -> T,
+) -> (T, Emulator<H>) {
+    let stop = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        let dev = s.spawn(|| {
+            emu.run(periods, &stop).unwrap();
+            emu
+        });
+        let guard = StopOnDrop(&stop);
+        let out = body();
+        drop(guard);
+        (out, dev.join().unwrap())
+    })
 }
 
 /// The host backend wrapper the runner drives (lets a test "kill" the host).
@@ -92,20 +112,14 @@ pub fn run_loopback<W: HostWrap>(
     wrap: impl FnOnce(UdpHardware) -> W,
 ) -> Outcome {
     let device = simulated_backend(cfg, None, sc).unwrap();
-    let mut emu = Emulator::bind(device, "127.0.0.1:0", emu_opts).unwrap();
+    let emu = Emulator::bind(device, "127.0.0.1:0", emu_opts).unwrap();
     let addr = emu.local_addr().unwrap();
     let cal = Calibration::from_config(cfg).unwrap();
     let dec = SensorDecoder::new(cfg, &cal, sc.sensors.velocity_cutoff, sc.dt).unwrap();
     // Connect first: the announcement waits in the device's socket, so its first period
     // already has a peer to send to.
     let mut host = wrap(UdpHardware::connect(addr, dec, READ_TIMEOUT).unwrap());
-    let stop = AtomicBool::new(false);
-    let (log, host_stats, emulator) = std::thread::scope(|s| {
-        let dev = s.spawn(|| {
-            emu.run(device_periods, &stop).unwrap();
-            emu
-        });
-        let guard = StopOnDrop(&stop);
+    let (log, emulator) = with_emulator(emu, device_periods, || {
         let log = runner::run(
             cfg,
             sc,
@@ -116,12 +130,11 @@ pub fn run_loopback<W: HostWrap>(
         )
         .unwrap();
         std::thread::sleep(linger);
-        drop(guard);
-        (log, host.inner().stats(), dev.join().unwrap())
+        log
     });
     Outcome {
         log,
-        host: host_stats,
+        host: host.inner().stats(),
         emulator,
     }
 }
