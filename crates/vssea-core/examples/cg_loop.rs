@@ -179,16 +179,20 @@ fn batch(map: &TorqueMap, n: usize) {
     let x: Vec<f64> = (0..n).map(|_| lo + (hi - lo) * next()).collect();
     let q: Vec<f64> = (0..n).map(|_| 0.9 * next() - 0.45).collect();
     let (mut t, mut k, mut m) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    let mut best = f64::INFINITY;
-    for _ in 0..7 {
-        let t0 = std::time::Instant::now();
-        view.lookup_into(&x, &q, &mut t, &mut k, &mut m);
-        best = best.min(t0.elapsed().as_nanos() as f64 / n as f64);
-    }
-    println!(
-        "lookup_into, {n} scattered points, one thread: {best:.1} ns per point ({:.1} M/s)",
-        1e3 / best
-    );
+    // The fastest of 7 passes over the points, one thread.
+    let mut report = |x: &[f64], q: &[f64], what: &str| {
+        let mut best = f64::INFINITY;
+        for _ in 0..7 {
+            let t0 = std::time::Instant::now();
+            view.lookup_into(x, q, &mut t, &mut k, &mut m);
+            best = best.min(t0.elapsed().as_nanos() as f64 / n as f64);
+        }
+        println!(
+            "lookup_into, {n} {what} points, one thread: {best:.1} ns per point ({:.1} M/s)",
+            1e3 / best
+        );
+    };
+    report(&x, &q, "scattered");
     // Ordered points (what `benches/bench_mechanics.py` calls the trajectory).
     let x: Vec<f64> = (0..n)
         .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
@@ -196,14 +200,5 @@ fn batch(map: &TorqueMap, n: usize) {
     let q: Vec<f64> = (0..n)
         .map(|i| 0.4 * (200.0 * i as f64 / (n - 1) as f64).sin())
         .collect();
-    let mut best = f64::INFINITY;
-    for _ in 0..7 {
-        let t0 = std::time::Instant::now();
-        view.lookup_into(&x, &q, &mut t, &mut k, &mut m);
-        best = best.min(t0.elapsed().as_nanos() as f64 / n as f64);
-    }
-    println!(
-        "lookup_into, {n} ordered points, one thread: {best:.1} ns per point ({:.1} M/s)",
-        1e3 / best
-    );
+    report(&x, &q, "ordered");
 }
