@@ -1,4 +1,4 @@
-"""The core's guided calibration (``vssea_core::calibrate``) from Python, in process: ``Device.calibrate()``
+"""The core's guided calibration (``vssea_core::control::calibrate``) from Python, in process: ``Device.calibrate()``
 on the simulated actuator (``"sim"``) and on Python drivers, in virtual time (free run).
 
 What is proved: the procedure finds the zero offsets of encoders that count from an arbitrary

@@ -41,7 +41,7 @@ def test_sim_backend_free_run_is_the_simulation(sim, name):
 
 @pytest.mark.parametrize("spring", ["sdm", "map"])
 def test_every_paper_experiment_runs_on_the_sim_backend_with_the_default_limits(spring):
-    """The runner's default safety limits (``vssea_core::safety::SafetyLimits::from_config``) must
+    """The runner's default safety limits (``vssea_core::realtime::safety::SafetyLimits::from_config``) must
     not stop the paper's own experiments where the simulation runs them: the simulated motor 1
     reaches 10.3x its nominal speed and the link 18 rad/s in fig11_*_fast (the plant model has no
     voltage limit), which the defaults cover (16x nominal)."""

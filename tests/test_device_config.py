@@ -1,4 +1,4 @@
-"""The bench's device configuration file (``vssea_core::device::DeviceConfig``) from Python:
+"""The bench's device configuration file (``vssea_core::link::device::DeviceConfig``) from Python:
 ``vssea.DeviceConfig`` round-trips exactly through TOML, rejects unknown fields and bad values
 naming them (with the line of a TOML error), resolves its defaults like the core, and
 configures ``vssea.device.connect`` / ``vssea run --device-config``. The end-to-end test

@@ -18,7 +18,7 @@ box, ``docs/protocol.md``) and a **user driver**: any object with the methods of
 :class:`Driver`, called once per tick from the Rust loop on preallocated numpy buffers.
 
 The loop runs in Rust in its own thread with the GIL released (``crates/vssea-py/src/device.rs``
-binds ``vssea_core::runner``); the calling thread wakes every ``telemetry_interval`` s to hand
+binds ``vssea_core::realtime::runner``); the calling thread wakes every ``telemetry_interval`` s to hand
 blocks of rows to the telemetry callback and to notice Ctrl-C. Every exit (completed, Ctrl-C,
 an exception in the callback or the driver, a safety fault, a lost link) ends with the backend's
 safe stop (zero current, drivers disabled) and keeps the log: a normal end returns a
@@ -81,7 +81,7 @@ _FAULT_NAME = {c: n for c, n, _ in SAFETY_FAULTS}
 _FAULT_DOC = {c: d for c, _, d in SAFETY_FAULTS}
 _INDEX = {n: i for i, (n, _, _) in enumerate(RUN_CHANNELS)}
 
-#: A bench's device configuration file (``vssea_core::device::DeviceConfig``, TOML): the actuator
+#: A bench's device configuration file (``vssea_core::link::device::DeviceConfig``, TOML): the actuator
 #: (``actuator_file`` or ``[actuator]``), ``[link]``, optional ``[calibration]``, ``[limits]``,
 #: ``[homing]``. ``DeviceConfig.from_toml(path)``, ``.to_toml(path)``, ``.resolve()``, and the
 #: sections as properties (dicts; assign a complete dict or None). See ``docs/runner.md``.
@@ -285,7 +285,7 @@ def default_limits(config: _core.ActuatorConfig | None = None, dt: float = 1e-3)
 
 
 def default_homing() -> dict:
-    """The core's default calibration settings (``vssea_core::calibrate::HomingOptions``):
+    """The core's default calibration settings (``vssea_core::control::calibrate::HomingOptions``):
     ``toward`` (``"max"``: the soft end stop ``rollers.max``, or ``"min"``), ``current`` A (motor 2
     while homing), ``stall_speed`` rad/s and ``stall_time`` s (the stop is reached), ``move_timeout``
     s (no motion -> back off once, then fail), ``min_motion`` m, ``backoff`` m, ``rest_time`` s and
@@ -724,7 +724,7 @@ class Device(Simulator):
         world: str | Mapping | None = None,
         encoder_offset: tuple[int, int, int] | None = None,
     ) -> CalibrationResult:
-        """Guided calibration by the core (``vssea_core::calibrate``), with the loop in Rust and the
+        """Guided calibration by the core (``vssea_core::control::calibrate``), with the loop in Rust and the
         GIL released, on this device's backend:
 
         1. preconditions for ``homing["rest_time"]`` s with the drivers enabled at zero current:

@@ -1,6 +1,6 @@
 """The device wire protocol (version 1) from Python, for tools: frames in and out as plain objects.
 
-The Rust core (``vssea_core::protocol``) is the one implementation; :func:`encode` and :func:`decode`
+The Rust core (``vssea_core::link::protocol``) is the one implementation; :func:`encode` and :func:`decode`
 call it, so a frame made here is byte for byte what the runner and the emulator send. The layout,
 the sequencing rules, the watchdog and the timing are in ``docs/protocol.md``.
 

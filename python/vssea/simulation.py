@@ -320,7 +320,7 @@ class Simulator:
         - ``seed``: seed of the sensor noise; ``sensors``: ``velocity_cutoff`` (Hz),
           ``angle_noise`` (counts), ``current_noise`` (A), ``seed``.
         - ``spring``: overrides the simulator's spring model for this run.
-        - ``options``: any other field of the scenario spec (``vssea_core::spec::ScenarioSpec``):
+        - ``options``: any other field of the scenario spec (``vssea_core::sim::spec::ScenarioSpec``):
           ``dt`` (s), ``substeps``, ``output_limit``, ``integral_limit`` (Nm), ``derivative``
           (``"on_error"``, ``"on_measurement"``), ``motor2_mode`` (``"stiffness"``, ``"roller"``,
           ``"off"``), ``motor2_gains``, ``motor2_output_limit``, ``motor2_integral_limit``,
@@ -349,7 +349,7 @@ class Simulator:
         )
 
     def run_spec(self, spec: Mapping) -> SimResult:
-        """Run a scenario spec given as plain data (the JSON form of ``vssea_core::spec::ScenarioSpec``)."""
+        """Run a scenario spec given as plain data (the JSON form of ``vssea_core::sim::spec::ScenarioSpec``)."""
         plain = _encode(spec, "")
         if not isinstance(plain, dict):
             raise ScenarioError(f"a scenario spec is a mapping, got {type(spec).__name__}")

@@ -7,9 +7,9 @@
 
 use criterion::{criterion_group, Criterion};
 use std::hint::black_box;
-use vssea_core::elastica::{roller_contact, tip_load};
 use vssea_core::map::{BuildOptions, TorqueMap};
-use vssea_core::vsam::Vsam;
+use vssea_core::mechanism::elastica::{roller_contact, tip_load};
+use vssea_core::mechanism::vsam::Vsam;
 use vssea_core::ActuatorConfig;
 
 fn points(n: usize, seed: u64) -> Vec<f64> {

@@ -8,12 +8,12 @@
 //! valgrind --tool=callgrind target/release/examples/cg_loop 11000
 //! ```
 //! A second argument `sim` runs `sim::run_into` (every channel recorded) instead.
+use vssea_core::control::profile::{Profile, Sample};
 use vssea_core::control::{ActuatorController, ControllerConfig, Mode, References};
-use vssea_core::dynamics::{Plant, PlantOptions, State};
-use vssea_core::hardware::{Hardware, SimulatedHardware};
 use vssea_core::map::{BuildOptions, TorqueMap};
-use vssea_core::profile::{Profile, Sample};
-use vssea_core::sensors::{SensorModel, SensorOptions};
+use vssea_core::plant::dynamics::{Plant, PlantOptions, State};
+use vssea_core::plant::hardware::{Hardware, SimulatedHardware};
+use vssea_core::plant::sensors::{SensorModel, SensorOptions};
 use vssea_core::ActuatorConfig;
 
 const DT: f64 = 1e-3;
@@ -66,7 +66,7 @@ fn main() {
     // `linear`: a linear spring instead of the map (isolates the map's share).
     let opts = if mode == "linear" {
         PlantOptions {
-            spring: vssea_core::dynamics::SpringModel::Linear { stiffness: 120.0 },
+            spring: vssea_core::plant::dynamics::SpringModel::Linear { stiffness: 120.0 },
             ..PlantOptions::default()
         }
     } else {

@@ -8,7 +8,7 @@ fn main() {
     for k in 0..n {
         let a = 0.1 + 19.9 * ((k * 7919) % 1000) as f64 / 1000.0;
         let b = 0.3 * ((k * 104729) % 1000) as f64 / 1000.0;
-        s += vssea_core::elastica::tip_load(a, b).unwrap().y;
+        s += vssea_core::mechanism::elastica::tip_load(a, b).unwrap().y;
     }
     println!("{s}");
 }

@@ -18,12 +18,12 @@
 
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
-use vssea_core::dynamics::{Plant, PlantOptions, SpringModel, State};
-use vssea_core::hardware::SimulatedHardware;
-use vssea_core::profile::Profile;
-use vssea_core::protocol::DEFAULT_WATCHDOG_US;
-use vssea_core::sensors::{SensorModel, SensorOptions};
-use vssea_core::udp::{Emulator, EmulatorOptions, LinkFaults};
+use vssea_core::control::profile::Profile;
+use vssea_core::link::protocol::DEFAULT_WATCHDOG_US;
+use vssea_core::link::udp::{Emulator, EmulatorOptions, LinkFaults};
+use vssea_core::plant::dynamics::{Plant, PlantOptions, SpringModel, State};
+use vssea_core::plant::hardware::SimulatedHardware;
+use vssea_core::plant::sensors::{SensorModel, SensorOptions};
 use vssea_core::ActuatorConfig;
 
 fn set_fault(f: &mut LinkFaults, kind: &str, value: &str) -> Result<(), String> {

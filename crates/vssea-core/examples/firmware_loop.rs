@@ -10,12 +10,12 @@
 //! the sensors, the controller and the statistics buffers. The loop itself does not allocate.
 
 use std::time::{Duration, Instant};
+use vssea_core::control::profile::Profile;
 use vssea_core::control::{ActuatorController, ControllerConfig, Mode, References};
-use vssea_core::dynamics::{Plant, PlantOptions, State};
-use vssea_core::hardware::{Hardware, SimulatedHardware};
 use vssea_core::map::{BuildOptions, TorqueMap};
-use vssea_core::profile::Profile;
-use vssea_core::sensors::{SensorModel, SensorOptions};
+use vssea_core::plant::dynamics::{Plant, PlantOptions, State};
+use vssea_core::plant::hardware::{Hardware, SimulatedHardware};
+use vssea_core::plant::sensors::{SensorModel, SensorOptions};
 use vssea_core::ActuatorConfig;
 
 const PERIOD: Duration = Duration::from_millis(1);

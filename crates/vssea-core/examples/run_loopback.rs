@@ -19,13 +19,13 @@
 
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
+use vssea_core::control::profile::Profile;
 use vssea_core::control::Mode;
-use vssea_core::dynamics::SpringModel;
-use vssea_core::profile::Profile;
-use vssea_core::protocol::{Calibration, SensorDecoder};
-use vssea_core::runner::{self, simulated_backend, RunOptions, TimingReport};
+use vssea_core::link::protocol::{Calibration, SensorDecoder};
+use vssea_core::link::udp::{Emulator, EmulatorOptions, UdpHardware};
+use vssea_core::plant::dynamics::SpringModel;
+use vssea_core::realtime::runner::{self, simulated_backend, RunOptions, TimingReport};
 use vssea_core::sim::{self, Scenario};
-use vssea_core::udp::{Emulator, EmulatorOptions, UdpHardware};
 use vssea_core::ActuatorConfig;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -43,7 +43,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .position(|a| a == "--watchdog-us")
         .and_then(|i| args.get(i + 1))
-        .map_or(Ok(vssea_core::protocol::DEFAULT_WATCHDOG_US), |s| s.parse())?;
+        .map_or(Ok(vssea_core::link::protocol::DEFAULT_WATCHDOG_US), |s| {
+            s.parse()
+        })?;
 
     let rt_priority: Option<u8> = args
         .iter()
@@ -71,7 +73,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..RunOptions::default()
     };
     if tolerant {
-        let mut limits = vssea_core::safety::SafetyLimits::from_config(&cfg, sc.dt)?;
+        let mut limits = vssea_core::realtime::safety::SafetyLimits::from_config(&cfg, sc.dt)?;
         limits.max_missed_reads = 50;
         opts.limits = Some(limits);
         opts.max_consecutive_overruns = 0;

@@ -26,7 +26,7 @@ pub enum SetupError {
         /// Largest accepted value.
         max: f64,
     },
-    /// The spring model is [`SpringModel::Map`](crate::dynamics::SpringModel::Map) but no
+    /// The spring model is [`SpringModel::Map`](crate::plant::dynamics::SpringModel::Map) but no
     /// torque map was given.
     MissingMap,
     /// The torque map was built from another configuration than the plant's.

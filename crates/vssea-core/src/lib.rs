@@ -4,11 +4,17 @@
 //! Sariyildiz et al. ("Design and Control of a Novel Variable Stiffness Series Elastic
 //! Actuator"; equation numbers below are the paper's).
 //!
-//! - [`elastica`]: the large-deflection cantilever (Eqs. 5-7) and the roller contact.
+//! The folders are the layers, each using only those above it:
+//!
+//! - [`mechanism`]: the leaf as an elastica (Eqs. 5-7, the roller contact) and the variable
+//!   stiffness mechanism (the paper's small deflection model, Eqs. 8, 9, 11, and the large one).
 //! - [`config`]: every physical parameter of the actuator, validated once.
-//! - [`vsam`]: the variable stiffness mechanism: the paper's small deflection model (Eqs. 8,
-//!   9, 11) and our large deflection model built on the roller contact.
 //! - [`map`]: precomputed torque / stiffness / motor-2 load maps with allocation-free lookups.
+//! - [`plant`]: the three-body dynamics of Eq. 1, the sensors, the hardware interfaces.
+//! - [`control`]: the PIDs of Eqs. 12-14, the stiffness loop, references, calibration.
+//! - [`sim`]: scenarios (an experiment as plain data) run in virtual time.
+//! - [`realtime`]: the runner on absolute deadlines, the host's safety monitor, scheduling.
+//! - [`link`]: the wire protocol, the UDP host and device emulator, the bench's device file.
 //!
 //! The crate is `#![no_std]`; the `alloc` feature adds owning map tables, `std` adds map
 //! building conveniences, TOML and file I/O. Units are SI and radians throughout.
@@ -20,34 +26,16 @@ extern crate alloc;
 #[cfg(feature = "std")]
 extern crate std;
 
-pub mod calibrate;
-pub mod carlson;
 pub mod config;
 pub mod control;
-#[cfg(feature = "std")]
-pub mod device;
-pub mod dynamics;
-pub mod elastica;
 pub mod error;
 pub mod fault;
-pub mod hardware;
+pub mod link;
 pub mod map;
-#[cfg(feature = "std")]
-pub mod map_io;
-pub mod profile;
-pub mod protocol;
-#[cfg(feature = "std")]
+pub mod mechanism;
+pub mod plant;
 pub mod realtime;
-#[cfg(feature = "std")]
-pub mod runner;
-pub mod safety;
-pub mod sensors;
 pub mod sim;
-#[cfg(feature = "std")]
-pub mod spec;
-#[cfg(feature = "std")]
-pub mod udp;
-pub mod vsam;
 
 pub use config::ActuatorConfig;
 pub use error::{ConfigError, ElasticaError, MapError};

@@ -6,14 +6,14 @@
 
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
-use vssea_core::calibrate::{calibrate, CalibrationError, EndStop, HomingOptions};
+use vssea_core::control::calibrate::{calibrate, CalibrationError, EndStop, HomingOptions};
 use vssea_core::control::{Commands, Mode, Motor2Mode};
-use vssea_core::dynamics::{SpringModel, State};
-use vssea_core::hardware::{Backend, BackendError, Reading, SimulatedHardware};
-use vssea_core::protocol::{Calibration, DeviceStatus, SensorDecoder};
-use vssea_core::runner::simulated_backend;
+use vssea_core::link::protocol::{Calibration, DeviceStatus, SensorDecoder};
+use vssea_core::link::udp::{Emulator, EmulatorOptions, UdpHardware};
+use vssea_core::plant::dynamics::{SpringModel, State};
+use vssea_core::plant::hardware::{Backend, BackendError, Reading, SimulatedHardware};
+use vssea_core::realtime::runner::simulated_backend;
 use vssea_core::sim::Scenario;
-use vssea_core::udp::{Emulator, EmulatorOptions, UdpHardware};
 use vssea_core::ActuatorConfig;
 
 const OFFSET: [i64; 3] = [123_456, -98_765, 4_242_424];
@@ -39,7 +39,13 @@ fn go<B: Backend + ?Sized>(
     cfg: &ActuatorConfig,
     cal: &Calibration,
     opts: &HomingOptions,
-) -> Result<(Calibration, vssea_core::calibrate::CalibrationReport), CalibrationError> {
+) -> Result<
+    (
+        Calibration,
+        vssea_core::control::calibrate::CalibrationReport,
+    ),
+    CalibrationError,
+> {
     calibrate(b, cfg, cal, opts, 1e-3, false, &AtomicBool::new(false))
 }
 

@@ -7,7 +7,7 @@
 //! closed form used here.
 
 use serde_json::Value;
-use vssea_core::elastica::{
+use vssea_core::mechanism::elastica::{
     contact_state, load_for_deflection, roller_contact, roller_u_max, tip_load,
 };
 

@@ -17,11 +17,11 @@
 
 use std::time::{Duration, Instant};
 use vssea_core::control::{Commands, Mode, Motor2Mode};
-use vssea_core::dynamics::SpringModel;
-use vssea_core::protocol::{Calibration, DeviceStatus, SensorDecoder};
-use vssea_core::runner::simulated_backend;
+use vssea_core::link::protocol::{Calibration, DeviceStatus, SensorDecoder};
+use vssea_core::link::udp::{Emulator, EmulatorOptions, UdpHardware};
+use vssea_core::plant::dynamics::SpringModel;
+use vssea_core::realtime::runner::simulated_backend;
 use vssea_core::sim::Scenario;
-use vssea_core::udp::{Emulator, EmulatorOptions, UdpHardware};
 use vssea_core::ActuatorConfig;
 
 #[path = "common/loopback.rs"]
@@ -48,7 +48,7 @@ fn host(cfg: &ActuatorConfig, addr: std::net::SocketAddr) -> UdpHardware {
 fn read_until(hw: &mut UdpHardware, limit: Duration, pred: impl Fn(DeviceStatus) -> bool) -> bool {
     let end = Instant::now() + limit;
     while Instant::now() < end {
-        vssea_core::hardware::Hardware::read(hw);
+        vssea_core::plant::hardware::Hardware::read(hw);
         if hw.fresh() && pred(hw.device_status()) {
             return true;
         }
@@ -57,7 +57,7 @@ fn read_until(hw: &mut UdpHardware, limit: Duration, pred: impl Fn(DeviceStatus)
 }
 
 fn send(hw: &mut UdpHardware, i_m1: f64) {
-    vssea_core::hardware::Hardware::write(hw, &Commands { i_m1, i_m2: 0.0 });
+    vssea_core::plant::hardware::Hardware::write(hw, &Commands { i_m1, i_m2: 0.0 });
 }
 
 /// Send an enabling command (`hw` must be set enabled) until a sensor frame reports the device
@@ -122,7 +122,7 @@ fn a_new_host_address_starts_a_new_session_and_the_latch_stays() {
         b.set_enabled(true);
         for _ in 0..20 {
             send(&mut b, 0.3);
-            vssea_core::hardware::Hardware::read(&mut b);
+            vssea_core::plant::hardware::Hardware::read(&mut b);
         }
         assert!(read_until(&mut b, Duration::from_secs(2), |st| st
             .contains(DeviceStatus::WATCHDOG_TRIPPED)
@@ -134,7 +134,7 @@ fn a_new_host_address_starts_a_new_session_and_the_latch_stays() {
         let mut enabled = false;
         while !enabled && Instant::now() < end {
             send(&mut b, 0.3);
-            vssea_core::hardware::Hardware::read(&mut b);
+            vssea_core::plant::hardware::Hardware::read(&mut b);
             let st = b.device_status();
             enabled = b.fresh()
                 && st.contains(DeviceStatus::ENABLED)
@@ -152,7 +152,7 @@ fn the_world_clock_waits_for_the_first_enabling_command() {
     let cfg = ActuatorConfig::paper_prototype();
     let mut sc = world(&cfg);
     // A load that would move the link from the world's first tick.
-    sc.load = vssea_core::profile::Profile::Constant(2.0);
+    sc.load = vssea_core::control::profile::Profile::Constant(2.0);
     let opts = EmulatorOptions {
         watchdog_timeout_us: 1_000_000, // the host only reads here: no trip wanted
         hold_until_enabled: true,
@@ -169,12 +169,12 @@ fn the_world_clock_waits_for_the_first_enabling_command() {
         let mut h = host(&cfg, addr);
         assert!(h.wait_for_device(Duration::from_secs(2)).unwrap());
         // Disabling commands and reads for a while: the world is sampled, never stepped.
-        let first = vssea_core::hardware::Hardware::read(&mut h);
+        let first = vssea_core::plant::hardware::Hardware::read(&mut h);
         for _ in 0..100 {
             send(&mut h, 0.0);
-            vssea_core::hardware::Hardware::read(&mut h);
+            vssea_core::plant::hardware::Hardware::read(&mut h);
         }
-        let held = vssea_core::hardware::Hardware::read(&mut h);
+        let held = vssea_core::plant::hardware::Hardware::read(&mut h);
         assert_eq!(held.counts, first.counts, "the held world does not move");
         // One enabling command (zero current) starts the clock; the load then moves the link.
         h.set_enabled(true);
@@ -184,7 +184,7 @@ fn the_world_clock_waits_for_the_first_enabling_command() {
         let end = Instant::now() + Duration::from_secs(5);
         let mut moved = false;
         while !moved && Instant::now() < end {
-            let s = vssea_core::hardware::Hardware::read(&mut h);
+            let s = vssea_core::plant::hardware::Hardware::read(&mut h);
             moved = h.fresh() && s.counts[1] != first.counts[1];
         }
         assert!(moved, "the load moves the link once the clock runs");
@@ -203,7 +203,7 @@ fn a_time_dependent_load_over_udp_matches_the_simulation_tick_for_tick() {
     // load step at 0.3 s: the link deflects ~0.1 rad from that tick on.
     let mut sc = world(&cfg);
     sc.duration = 0.8;
-    sc.load = vssea_core::profile::Profile::Step {
+    sc.load = vssea_core::control::profile::Profile::Step {
         time: 0.3,
         before: 0.0,
         after: 2.0,
@@ -226,7 +226,7 @@ fn a_time_dependent_load_over_udp_matches_the_simulation_tick_for_tick() {
     loopback::assert_accounting(&o);
     assert_eq!(
         o.log.summary.stop,
-        vssea_core::runner::StopReason::Completed
+        vssea_core::realtime::runner::StopReason::Completed
     );
     // Held while the host prepared (it watches 50 frames before its clock starts).
     assert!(

@@ -7,7 +7,7 @@
 //! the amplitude is chosen so that they stay off the end stops for the 10 s.
 
 use vssea_core::control::{Mode, Motor2Mode};
-use vssea_core::dynamics::SpringModel;
+use vssea_core::plant::dynamics::SpringModel;
 use vssea_core::sim::{run, Channel, Initial, Scenario};
 use vssea_core::ActuatorConfig;
 

@@ -31,11 +31,11 @@ mod loopback;
 use loopback::*;
 use std::time::Duration;
 use vssea_core::control::Commands;
-use vssea_core::hardware::{Backend, BackendError, Reading};
-use vssea_core::protocol::{Calibration, DeviceStatus, SensorDecoder};
-use vssea_core::runner::StopReason;
-use vssea_core::safety::SafetyFault;
-use vssea_core::udp::{EmulatorOptions, LinkFaults, UdpHardware};
+use vssea_core::link::protocol::{Calibration, DeviceStatus, SensorDecoder};
+use vssea_core::link::udp::{EmulatorOptions, LinkFaults, UdpHardware};
+use vssea_core::plant::hardware::{Backend, BackendError, Reading};
+use vssea_core::realtime::runner::StopReason;
+use vssea_core::realtime::safety::SafetyFault;
 use vssea_core::ActuatorConfig;
 
 const SECONDS: f64 = 1.0;
@@ -318,13 +318,13 @@ fn a_tripped_watchdog_stays_latched_until_reset() {
     let _serial = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let cfg = ActuatorConfig::paper_prototype();
     let sc = experiment(&cfg, 1.0);
-    let device = vssea_core::runner::simulated_backend(&cfg, None, &sc).unwrap();
+    let device = vssea_core::realtime::runner::simulated_backend(&cfg, None, &sc).unwrap();
     // 30 ms: long enough that a loaded machine does not trip it while the host talks.
     let opts = EmulatorOptions {
         watchdog_timeout_us: 30_000,
         ..EmulatorOptions::default()
     };
-    let emu = vssea_core::udp::Emulator::bind(device, "127.0.0.1:0", opts).unwrap();
+    let emu = vssea_core::link::udp::Emulator::bind(device, "127.0.0.1:0", opts).unwrap();
     let addr = emu.local_addr().unwrap();
     let cal = Calibration::from_config(&cfg).unwrap();
     let dec = SensorDecoder::new(&cfg, &cal, 50.0, 1e-3).unwrap();

@@ -14,8 +14,8 @@
 
 use proptest::prelude::*;
 use vssea_core::config::ConfigFileError;
-use vssea_core::device::{DeviceConfig, DeviceConfigError, LinkConfig};
-use vssea_core::protocol::{
+use vssea_core::link::device::{DeviceConfig, DeviceConfigError, LinkConfig};
+use vssea_core::link::protocol::{
     decode, encode, CommandFlags, CommandFrame, DeviceStatus, FrameError, Message, Payload,
     SensorFrame, HEADER_LEN, MAX_FRAME_LEN,
 };
@@ -145,9 +145,9 @@ fn device_toml() -> String {
             watchdog_timeout_us: 5000,
         },
         actuator: Some(a),
-        calibration: Some(vssea_core::protocol::Calibration::from_config(&a).unwrap()),
-        limits: Some(vssea_core::safety::SafetyLimits::from_config(&a, 1e-3).unwrap()),
-        homing: Some(vssea_core::calibrate::HomingOptions::default()),
+        calibration: Some(vssea_core::link::protocol::Calibration::from_config(&a).unwrap()),
+        limits: Some(vssea_core::realtime::safety::SafetyLimits::from_config(&a, 1e-3).unwrap()),
+        homing: Some(vssea_core::control::calibrate::HomingOptions::default()),
     }
     .to_toml_string()
 }

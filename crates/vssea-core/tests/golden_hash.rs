@@ -9,8 +9,8 @@
 //! intended, and replace `GOLDEN` with the printed hash, saying why in the commit message.
 //! The hash is of x86_64 with the crate's `libm`; other targets may round differently.
 
-use vssea_core::dynamics::SpringModel;
 use vssea_core::map::{BuildOptions, TorqueMap};
+use vssea_core::plant::dynamics::SpringModel;
 use vssea_core::sim::{run, CHANNELS};
 use vssea_core::ActuatorConfig;
 

@@ -4,7 +4,7 @@
 //! rollers free, a constant motor-1 current): the state after 0.2 s with 2, 4 and 8 substeps
 //! per 1 ms tick against 256 substeps.
 
-use vssea_core::dynamics::{Plant, PlantOptions, SpringModel, State};
+use vssea_core::plant::dynamics::{Plant, PlantOptions, SpringModel, State};
 use vssea_core::ActuatorConfig;
 
 fn final_state(substeps: u32) -> [f64; 6] {

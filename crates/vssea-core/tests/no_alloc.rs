@@ -5,12 +5,12 @@
 #![allow(unsafe_code)]
 
 use common::watched;
+use vssea_core::control::profile::{Profile, Sample};
 use vssea_core::control::{ActuatorController, ControllerConfig, Mode, References};
-use vssea_core::dynamics::{Plant, PlantOptions, State};
-use vssea_core::hardware::{Hardware, SimulatedHardware};
 use vssea_core::map::{BuildOptions, TorqueMap};
-use vssea_core::profile::{Profile, Sample};
-use vssea_core::sensors::{SensorModel, SensorOptions};
+use vssea_core::plant::dynamics::{Plant, PlantOptions, State};
+use vssea_core::plant::hardware::{Hardware, SimulatedHardware};
+use vssea_core::plant::sensors::{SensorModel, SensorOptions};
 use vssea_core::sim::{run_into, Scenario};
 use vssea_core::ActuatorConfig;
 

@@ -9,11 +9,11 @@
 
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 use std::sync::OnceLock;
+use vssea_core::control::profile::Profile;
 use vssea_core::control::{Mode, Motor2Mode};
-use vssea_core::dynamics::{CurrentLimit, Wall, WallSide};
 use vssea_core::fault::Faults;
 use vssea_core::map::{BuildOptions, TorqueMap};
-use vssea_core::profile::Profile;
+use vssea_core::plant::dynamics::{CurrentLimit, Wall, WallSide};
 use vssea_core::sim::{run, Channel, Recording, Scenario};
 use vssea_core::ActuatorConfig;
 
@@ -74,7 +74,7 @@ fn last(r: &Recording, c: Channel) -> f64 {
 
 /// Deflection at which the map's spring torque equals `tau` at stiffness `k` (bisection).
 fn deflection_for_torque(k: f64, tau: f64) -> f64 {
-    let x = vssea_core::vsam::Vsam::new(&cfg())
+    let x = vssea_core::mechanism::vsam::Vsam::new(&cfg())
         .unwrap()
         .roller_for_stiffness(k);
     let (mut lo, mut hi) = (0.0, 0.45);
@@ -345,7 +345,7 @@ fn fig12_force_regulation_and_tracking() {
         let swing = peak_to_peak(&torque);
         // The map's torque swing over the reference swing; statically the P loop reaches about
         // Kp / (Kp + k) of the reference (0.72 in stiff mode).
-        let x = vssea_core::vsam::Vsam::new(&cfg())
+        let x = vssea_core::mechanism::vsam::Vsam::new(&cfg())
             .unwrap()
             .roller_for_stiffness(k);
         let ideal = map().lookup(x, 1.5 * dq.abs()).torque - map().lookup(x, 0.5 * dq.abs()).torque;

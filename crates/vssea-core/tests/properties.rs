@@ -4,7 +4,7 @@ use proptest::prelude::*;
 use std::sync::OnceLock;
 use vssea_core::config::FIELDS;
 use vssea_core::map::{BuildOptions, TorqueMap};
-use vssea_core::vsam::{Validity, Vsam};
+use vssea_core::mechanism::vsam::{Validity, Vsam};
 use vssea_core::ActuatorConfig;
 
 fn vsam() -> &'static Vsam {

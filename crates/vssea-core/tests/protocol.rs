@@ -3,7 +3,7 @@
 //! survives `decode(encode(m))` unchanged.
 
 use proptest::prelude::*;
-use vssea_core::protocol::{
+use vssea_core::link::protocol::{
     decode, encode, CommandFlags, CommandFrame, DeviceStatus, FrameError, Message, MsgType,
     Payload, SensorFrame, CURRENT_BOUND, HEADER_LEN, MAX_FRAME_LEN, MIN_FRAME_LEN, VERSION,
 };

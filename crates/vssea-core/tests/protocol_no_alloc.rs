@@ -5,7 +5,7 @@
 #![allow(unsafe_code)]
 
 use common::watched;
-use vssea_core::protocol::{
+use vssea_core::link::protocol::{
     decode, encode, Calibration, CommandFlags, CommandFrame, DeviceStatus, Message, Payload,
     SensorFrame, MAX_FRAME_LEN,
 };

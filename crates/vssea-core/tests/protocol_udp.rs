@@ -12,14 +12,14 @@
 
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
+use vssea_core::control::profile::Profile;
 use vssea_core::control::{ActuatorController, Commands, Mode, Motor2Mode, References};
-use vssea_core::dynamics::{Plant, SpringModel, State};
-use vssea_core::hardware::{Hardware, SimulatedHardware};
-use vssea_core::profile::Profile;
-use vssea_core::protocol::{Calibration, DeviceStatus, SensorDecoder};
-use vssea_core::sensors::SensorModel;
+use vssea_core::link::protocol::{Calibration, DeviceStatus, SensorDecoder};
+use vssea_core::link::udp::{Emulator, EmulatorOptions, UdpHardware};
+use vssea_core::plant::dynamics::{Plant, SpringModel, State};
+use vssea_core::plant::hardware::{Hardware, SimulatedHardware};
+use vssea_core::plant::sensors::SensorModel;
 use vssea_core::sim::{run, Channel, Scenario};
-use vssea_core::udp::{Emulator, EmulatorOptions, UdpHardware};
 use vssea_core::ActuatorConfig;
 
 fn scenario(cfg: &ActuatorConfig, duration: f64) -> Scenario<'static> {

@@ -15,15 +15,15 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
+use vssea_core::control::profile::Profile;
 use vssea_core::control::{Commands, Mode, Motor2Mode};
-use vssea_core::dynamics::{SpringModel, Wall, WallSide};
-use vssea_core::hardware::{Backend, BackendError, Reading, SimulatedHardware};
 use vssea_core::map::{BuildOptions, TorqueMap};
-use vssea_core::profile::Profile;
-use vssea_core::runner::{
+use vssea_core::plant::dynamics::{SpringModel, Wall, WallSide};
+use vssea_core::plant::hardware::{Backend, BackendError, Reading, SimulatedHardware};
+use vssea_core::realtime::runner::{
     channel_index, run, simulated_backend, Pacing, RunOptions, StopReason, RUN_CHANNELS,
 };
-use vssea_core::safety::{SafetyFault, SafetyLimits};
+use vssea_core::realtime::safety::{SafetyFault, SafetyLimits};
 use vssea_core::sim;
 use vssea_core::ActuatorConfig;
 
@@ -69,7 +69,7 @@ fn never_stop() -> AtomicBool {
 /// Compare every shared channel bit for bit over rows `0..rows` where `keep(row)`.
 fn assert_same_bits(
     sim: &sim::Recording,
-    log: &vssea_core::runner::RunLog,
+    log: &vssea_core::realtime::runner::RunLog,
     keep: impl Fn(usize) -> bool,
 ) -> usize {
     let mut compared = 0;
@@ -213,7 +213,7 @@ fn real_time_pacing_gives_the_same_bits_until_a_deadline_is_skipped() {
             assert!(log.channel("lateness").unwrap()[k] >= 0.0);
         }
     }
-    eprintln!("{}", vssea_core::runner::TimingReport::of(&log));
+    eprintln!("{}", vssea_core::realtime::runner::TimingReport::of(&log));
 }
 
 /// A simulated actuator with injected trouble.
@@ -399,7 +399,7 @@ fn setup_errors_name_the_problem() {
     let sc = busy_scenario(&cfg, 0.01);
     let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
     let mut out = vec![0.0; 5];
-    let e = vssea_core::runner::run_into(
+    let e = vssea_core::realtime::runner::run_into(
         &cfg,
         &sc,
         &mut hw,
@@ -424,7 +424,7 @@ fn setup_errors_name_the_problem() {
 /// A device whose link turns at a constant `speed` (rad/s) on its own clock, one sample per
 /// control tick, decoded by the host's `SensorDecoder` (as a Python driver's readings are).
 struct Spinning {
-    decoder: vssea_core::protocol::SensorDecoder,
+    decoder: vssea_core::link::protocol::SensorDecoder,
     speed: f64,
     dt: f64,
     /// Motor-2 counts that put the rollers at the soft end.
@@ -435,15 +435,15 @@ impl Backend for Spinning {
     fn sample(&mut self, tick: u64) -> Result<Reading, BackendError> {
         let per_rad = 40_000.0 / std::f64::consts::TAU; // link: 10000 ppr x4
         let link = (self.speed * tick as f64 * self.dt * per_rad).round() as i64;
-        let frame = vssea_core::protocol::SensorFrame {
+        let frame = vssea_core::link::protocol::SensorFrame {
             counts: [0, link, self.m2],
             currents: [0.0, 0.0],
             command_seq: 0,
-            status: vssea_core::protocol::DeviceStatus::ENABLED,
+            status: vssea_core::link::protocol::DeviceStatus::ENABLED,
         };
         Ok(Reading {
             sensors: self.decoder.sample(tick, &frame),
-            status: vssea_core::protocol::DeviceStatus::ENABLED,
+            status: vssea_core::link::protocol::DeviceStatus::ENABLED,
             fresh: true,
         })
     }
@@ -464,14 +464,14 @@ fn link_speed_after_skipped_deadlines_is_not_overestimated() {
     let cfg = ActuatorConfig::paper_prototype();
     let mut sc = busy_scenario(&cfg, 0.3);
     sc.controller.motor2_mode = vssea_core::control::Motor2Mode::Off;
-    let cal = vssea_core::protocol::Calibration::from_config(&cfg).unwrap();
+    let cal = vssea_core::link::protocol::Calibration::from_config(&cfg).unwrap();
     let mut be = Spinning {
-        decoder: vssea_core::protocol::SensorDecoder::new(&cfg, &cal, 50.0, sc.dt).unwrap(),
+        decoder: vssea_core::link::protocol::SensorDecoder::new(&cfg, &cal, 50.0, sc.dt).unwrap(),
         speed: 5.0,
         dt: sc.dt,
         m2: (cfg.rollers.max / cfg.eta() * 4000.0 / std::f64::consts::TAU).round() as i64,
     };
-    let mut limits = vssea_core::safety::SafetyLimits::from_config(&cfg, sc.dt).unwrap();
+    let mut limits = vssea_core::realtime::safety::SafetyLimits::from_config(&cfg, sc.dt).unwrap();
     limits.max_link_speed = 8.0;
     limits.max_deflection = 10.0; // the gear stays at 0 while the link turns
     let opts = RunOptions {

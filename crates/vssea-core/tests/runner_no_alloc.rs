@@ -8,13 +8,13 @@
 
 use common::watched;
 use std::sync::atomic::AtomicBool;
-use vssea_core::calibrate::{CalStep, Calibrator, HomingOptions};
+use vssea_core::control::calibrate::{CalStep, Calibrator, HomingOptions};
+use vssea_core::control::profile::Profile;
 use vssea_core::control::{Mode, Motor2Mode};
-use vssea_core::dynamics::SpringModel;
-use vssea_core::hardware::Backend;
-use vssea_core::profile::Profile;
-use vssea_core::protocol::Calibration;
-use vssea_core::runner::{
+use vssea_core::link::protocol::Calibration;
+use vssea_core::plant::dynamics::SpringModel;
+use vssea_core::plant::hardware::Backend;
+use vssea_core::realtime::runner::{
     run_into, simulated_backend, Pacing, RunOptions, StopReason, RUN_CHANNELS,
 };
 use vssea_core::sim::Scenario;

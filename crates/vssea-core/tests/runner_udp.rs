@@ -20,9 +20,9 @@ mod loopback;
 
 use loopback::*;
 use std::time::Duration;
-use vssea_core::runner::{StopReason, TimingReport};
+use vssea_core::link::udp::EmulatorOptions;
+use vssea_core::realtime::runner::{StopReason, TimingReport};
 use vssea_core::sim;
-use vssea_core::udp::EmulatorOptions;
 use vssea_core::ActuatorConfig;
 
 /// Link angle tolerance on a punctual link, rad (f32 currents; a few link-encoder counts).

@@ -1,7 +1,7 @@
 //! Contract: torque-map lookups reproduce the large deflection model; the file format is safe.
 
 use vssea_core::map::{BuildOptions, TorqueMap};
-use vssea_core::vsam::{Validity, Vsam};
+use vssea_core::mechanism::vsam::{Validity, Vsam};
 use vssea_core::{ActuatorConfig, MapError};
 
 /// SplitMix64: a seeded, dependency-free source of test points.

@@ -7,7 +7,7 @@
 //! Tolerances over 2 s (amplitude 0.05 rad): RK4's phase error at 0.1 ms is
 //! `~ t w (w h)^4 / 120`, 3e-7 of the amplitude at 985 Nm/rad (w = 182 rad/s).
 
-use vssea_core::dynamics::{Plant, PlantOptions, SpringModel, State};
+use vssea_core::plant::dynamics::{Plant, PlantOptions, SpringModel, State};
 use vssea_core::ActuatorConfig;
 
 fn config(b_rel: f64) -> ActuatorConfig {

@@ -4,8 +4,8 @@
 use crate::{Error, R};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use vssea_core::control::profile::Sample;
 use vssea_core::control::{Derivative, Pid as CorePid, PidConfig, PidGains};
-use vssea_core::profile::Sample;
 
 /// A PID with explicit `dt`, clamped integrator with conditional integration (anti-windup),
 /// output saturation and bumpless reset (`vssea_core::control::Pid`). Gains are in output

@@ -1,5 +1,5 @@
-//! Device bindings: the wire protocol (`vssea_core::protocol`) frame by frame for tools, and
-//! the device emulator (`vssea_core::udp::Emulator`). No logic here: each function converts
+//! Device bindings: the wire protocol (`vssea_core::link::protocol`) frame by frame for tools, and
+//! the device emulator (`vssea_core::link::udp::Emulator`). No logic here: each function converts
 //! its arguments, calls the core and converts back; long loops run with the GIL released.
 //!
 //! Frames cross as plain dicts: `{"type": "sensors" | "command" | "watchdog_reset", "seq":
@@ -20,31 +20,31 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use vssea_core::calibrate::{
+use vssea_core::control::calibrate::{
     calibrate, CalibrationError as CoreCalibrationError, CalibrationReport, EndStop, HomingOptions,
 };
 use vssea_core::control::Commands;
-use vssea_core::device::{
+use vssea_core::fault::SetupError;
+use vssea_core::link::device::{
     DeviceConfig as CoreDeviceConfig, DeviceConfigError as CoreDeviceConfigError, LinkConfig,
 };
-use vssea_core::fault::SetupError;
-use vssea_core::hardware::{Backend, BackendError, Reading};
-use vssea_core::map::TorqueMap as CoreMap;
-use vssea_core::protocol::{
+use vssea_core::link::protocol::{
     self, Calibration, CommandFlags, CommandFrame, DeviceStatus, FrameError, Message, MsgType,
     Payload, SensorDecoder, SensorFrame, MAX_FRAME_LEN,
 };
-use vssea_core::realtime::{self, RealtimeStatus};
-use vssea_core::runner::{
+use vssea_core::link::udp::{
+    Emulator, EmulatorOptions, FaultCounts, LinkFaults, LinkStats, UdpHardware, WatchdogTrip,
+};
+use vssea_core::map::TorqueMap as CoreMap;
+use vssea_core::plant::hardware::{Backend, BackendError, Reading};
+use vssea_core::plant::sensors::SensorOptions;
+use vssea_core::realtime::runner::{
     self, Pacing, RunLog, RunOptions, StopReason, TickRow, TimingReport, RUN_CHANNELS,
     RUN_CHANNEL_COUNT,
 };
-use vssea_core::safety::{SafetyLimits, FAULTS};
-use vssea_core::sensors::SensorOptions;
-use vssea_core::spec::ScenarioSpec;
-use vssea_core::udp::{
-    Emulator, EmulatorOptions, FaultCounts, LinkFaults, LinkStats, UdpHardware, WatchdogTrip,
-};
+use vssea_core::realtime::safety::{SafetyLimits, FAULTS};
+use vssea_core::realtime::sched::{self, RealtimeStatus};
+use vssea_core::sim::spec::ScenarioSpec;
 use vssea_core::ActuatorConfig as CoreConfig;
 
 create_exception!(
@@ -746,7 +746,7 @@ impl Backend for PyDriver {
 /// The backends a run can drive.
 #[allow(clippy::large_enum_variant)] // one per run, on the stack
 enum Which<'a> {
-    Sim(vssea_core::hardware::SimulatedHardware<'a>),
+    Sim(vssea_core::plant::hardware::SimulatedHardware<'a>),
     Driver(PyDriver),
     Udp(UdpHardware),
 }
@@ -816,10 +816,10 @@ fn percentiles<'py>(py: Python<'py>, p: &runner::Percentiles) -> PyResult<Bound<
 }
 
 /// A SCHED_FIFO priority from Python: `None`, or an integer in
-/// [`realtime::PRIORITY_RANGE`]; anything else (also an integer too large for i64) is a named
+/// [`sched::PRIORITY_RANGE`]; anything else (also an integer too large for i64) is a named
 /// range error, never an overflow.
 fn realtime_priority_arg(name: &'static str, p: Option<&Bound<'_, PyAny>>) -> R<Option<u8>> {
-    let (lo, hi) = realtime::PRIORITY_RANGE;
+    let (lo, hi) = sched::PRIORITY_RANGE;
     let Some(p) = p else { return Ok(None) };
     match p.extract::<i64>() {
         Ok(v) if (i64::from(lo)..=i64::from(hi)).contains(&v) => Ok(Some(v as u8)),
@@ -1126,7 +1126,7 @@ fn run_device<'py>(
 /// a helper for tests and benchmarks, not for building thousands of instances.
 #[pyclass(module = "vssea._core", name = "SimulatedActuator")]
 struct SimulatedActuator {
-    hw: vssea_core::hardware::SimulatedHardware<'static>,
+    hw: vssea_core::plant::hardware::SimulatedHardware<'static>,
     ticks: u64,
 }
 
@@ -1162,7 +1162,7 @@ impl SimulatedActuator {
         counts: &Bound<'_, PyArray1<i64>>,
         currents: &Bound<'_, PyArray1<f64>>,
     ) -> PyResult<()> {
-        let s = vssea_core::hardware::Hardware::read(&mut self.hw);
+        let s = vssea_core::plant::hardware::Hardware::read(&mut self.hw);
         counts
             .try_readwrite()?
             .as_slice_mut()?
@@ -1185,7 +1185,7 @@ impl SimulatedActuator {
         } else {
             Commands::default()
         };
-        vssea_core::hardware::Hardware::write(&mut self.hw, &cmd);
+        vssea_core::plant::hardware::Hardware::write(&mut self.hw, &cmd);
         self.ticks += 1;
         Ok(())
     }
@@ -1215,7 +1215,7 @@ impl SimulatedActuator {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Guided calibration (`vssea_core::calibrate`)
+// Guided calibration (`vssea_core::control::calibrate`)
 
 create_exception!(
     _core,
@@ -1274,7 +1274,7 @@ fn default_homing() -> R<String> {
     serde_json::to_string(&HomingOptions::default()).map_err(|e| json_err("homing", e))
 }
 
-/// Run the core's guided calibration (`vssea_core::calibrate::calibrate`: preconditions, gear
+/// Run the core's guided calibration (`vssea_core::control::calibrate::calibrate`: preconditions, gear
 /// and link zero, roller homing against the end stop, motor-2 zero) against `backend`:
 /// `"sim"` (the simulated actuator of the scenario spec `world`, JSON, in process; `map` for
 /// the map spring; `encoder_offset` adds power-up offsets to its raw counts), a Python driver,
@@ -1452,7 +1452,7 @@ fn calibrate_device<'py>(
 }
 
 // ---------------------------------------------------------------------------------------------
-// Device configuration (`vssea_core::device::DeviceConfig`)
+// Device configuration (`vssea_core::link::device::DeviceConfig`)
 
 create_exception!(
     _core,
@@ -1525,7 +1525,7 @@ fn section_from_py<T: serde::de::DeserializeOwned>(
         .transpose()
 }
 
-/// A bench's device configuration (`vssea_core::device::DeviceConfig`): the actuator
+/// A bench's device configuration (`vssea_core::link::device::DeviceConfig`): the actuator
 /// (`actuator_file`, relative to the file's directory, or an inline `[actuator]`), `[link]`
 /// (`address`, `period_us`, `read_timeout_us`, `watchdog_timeout_us`), and optional
 /// `[calibration]`, `[limits]`, `[homing]` (absent: nominal calibration, limits from the

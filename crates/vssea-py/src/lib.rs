@@ -13,9 +13,9 @@ use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use vssea_core::config::{ConfigFileError, FIELDS};
-use vssea_core::elastica::{self, RollerContact, TipLoad};
 use vssea_core::map::{BuildOptions, TorqueMap as CoreMap};
-use vssea_core::vsam::{LdmPoint, Validity, Vsam as CoreVsam};
+use vssea_core::mechanism::elastica::{self, RollerContact, TipLoad};
+use vssea_core::mechanism::vsam::{LdmPoint, Validity, Vsam as CoreVsam};
 use vssea_core::{
     ActuatorConfig as CoreConfig, ConfigError as CoreConfigError,
     ElasticaError as CoreElasticaError, MapError as CoreMapError,

@@ -1,4 +1,4 @@
-//! Scenario runner bindings: a scenario spec (JSON text of `vssea_core::spec::ScenarioSpec`)
+//! Scenario runner bindings: a scenario spec (JSON text of `vssea_core::sim::spec::ScenarioSpec`)
 //! in, the channel-major recording (a `(len(CHANNELS), ticks)` float64 array) and a summary
 //! out. The loop runs in `vssea_core::sim::run_into` with the GIL released; nothing here
 //! computes anything.
@@ -9,8 +9,8 @@ use pyo3::create_exception;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use vssea_core::fault::SetupError;
+use vssea_core::sim::spec::{fault_names, ScenarioSpec, FAULT_NAMES, MAX_TICKS};
 use vssea_core::sim::{run_into, CHANNELS};
-use vssea_core::spec::{fault_names, ScenarioSpec, FAULT_NAMES, MAX_TICKS};
 
 create_exception!(
     _core,

@@ -2,10 +2,10 @@
 //! runner's bit-for-bit check against `sim::run_into` (`runner.rs`): sensor noise, both PIDs,
 //! a stiffness ramp and a load profile, on the small deflection spring (tests set the map).
 
+use vssea_core::control::profile::Profile;
 use vssea_core::control::Mode;
-use vssea_core::dynamics::SpringModel;
-use vssea_core::profile::Profile;
-use vssea_core::sensors::SensorOptions;
+use vssea_core::plant::dynamics::SpringModel;
+use vssea_core::plant::sensors::SensorOptions;
 use vssea_core::sim::Scenario;
 use vssea_core::ActuatorConfig;
 

@@ -6,15 +6,15 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Mutex;
 use std::time::Duration;
+use vssea_core::control::profile::Profile;
 use vssea_core::control::Mode;
-use vssea_core::dynamics::SpringModel;
-use vssea_core::hardware::{Backend, Hardware, SimulatedHardware};
-use vssea_core::profile::Profile;
-use vssea_core::protocol::{Calibration, SensorDecoder};
-use vssea_core::runner::{self, simulated_backend, RunLog, RunOptions};
-use vssea_core::safety::SafetyLimits;
+use vssea_core::link::protocol::{Calibration, SensorDecoder};
+use vssea_core::link::udp::{Emulator, EmulatorOptions, LinkStats, UdpHardware};
+use vssea_core::plant::dynamics::SpringModel;
+use vssea_core::plant::hardware::{Backend, Hardware, SimulatedHardware};
+use vssea_core::realtime::runner::{self, simulated_backend, RunLog, RunOptions};
+use vssea_core::realtime::safety::SafetyLimits;
 use vssea_core::sim::Scenario;
-use vssea_core::udp::{Emulator, EmulatorOptions, LinkStats, UdpHardware};
 use vssea_core::ActuatorConfig;
 
 /// The tests here run in real time; one at a time, so they do not steal each other's

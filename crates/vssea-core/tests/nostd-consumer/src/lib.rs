@@ -42,8 +42,8 @@ pub extern "C" fn vssea_spring_torque(x_r: f64, q: f64) -> f64 {
 #[no_mangle]
 pub extern "C" fn vssea_loop_demo() -> f64 {
     use vssea_core::control::Mode;
-    use vssea_core::dynamics::SpringModel;
-    use vssea_core::profile::Profile;
+    use vssea_core::plant::dynamics::SpringModel;
+    use vssea_core::control::profile::Profile;
     use vssea_core::sim::{run_into, Channel, Scenario, CHANNELS};
     use vssea_core::ActuatorConfig;
 

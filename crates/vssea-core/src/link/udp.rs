@@ -39,13 +39,13 @@
 //! just after the device's sends.
 
 use crate::control::Commands;
-use crate::hardware::{Backend, BackendError, Hardware, Reading};
-use crate::protocol::{
+use crate::link::protocol::{
     decode, encode, CommandFlags, CommandFrame, DeviceStatus, FrameError, Message, Payload,
     SensorDecoder, SensorFrame, Watchdog, CURRENT_BOUND, DEFAULT_WATCHDOG_US, MAX_FRAME_LEN,
 };
-use crate::realtime::{RealtimeGuard, RealtimeStatus};
-use crate::sensors::Sensors;
+use crate::plant::hardware::{Backend, BackendError, Hardware, Reading};
+use crate::plant::sensors::Sensors;
+use crate::realtime::sched::{RealtimeGuard, RealtimeStatus};
 use std::collections::VecDeque;
 use std::io;
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
@@ -145,7 +145,7 @@ pub struct EmulatorOptions {
     /// Default false (the world runs from the first period).
     pub hold_until_enabled: bool,
     /// Run [`Emulator::run`]'s thread under `SCHED_FIFO` at this priority
-    /// ([`realtime::PRIORITY_RANGE`](crate::realtime::PRIORITY_RANGE)), as a device's firmware
+    /// ([`realtime::PRIORITY_RANGE`](crate::realtime::sched::PRIORITY_RANGE)), as a device's firmware
     /// loop would be; `None` (default): normal scheduling. [`Emulator::realtime`] says which.
     pub realtime_priority: Option<u8>,
 }
@@ -324,7 +324,7 @@ impl FaultPipe {
 }
 
 /// A device behind the protocol: any [`Hardware`] (usually
-/// [`SimulatedHardware`](crate::hardware::SimulatedHardware)) stepped in real time on
+/// [`SimulatedHardware`](crate::plant::hardware::SimulatedHardware)) stepped in real time on
 /// absolute deadlines.
 pub struct Emulator<H> {
     hw: H,
@@ -383,7 +383,7 @@ impl<H: Hardware> Emulator<H> {
             })?;
         }
         if let Some(p) = opts.realtime_priority {
-            let (lo, hi) = crate::realtime::PRIORITY_RANGE;
+            let (lo, hi) = crate::realtime::sched::PRIORITY_RANGE;
             if !(lo..=hi).contains(&p) {
                 return Err(io::Error::new(
                     io::ErrorKind::InvalidInput,
@@ -1136,15 +1136,15 @@ impl Backend for UdpHardware {
 mod tests {
     use super::*;
     use crate::control::Mode;
-    use crate::dynamics::SpringModel;
+    use crate::plant::dynamics::SpringModel;
     use crate::sim::Scenario;
     use crate::ActuatorConfig;
 
-    fn emulator(watchdog_us: u64) -> Emulator<crate::hardware::SimulatedHardware<'static>> {
+    fn emulator(watchdog_us: u64) -> Emulator<crate::plant::hardware::SimulatedHardware<'static>> {
         let cfg = ActuatorConfig::paper_prototype();
         let mut sc = Scenario::new(&cfg, Mode::GearPosition, 1.0);
         sc.plant.spring = SpringModel::SmallDeflection;
-        let hw = crate::runner::simulated_backend(&cfg, None, &sc).unwrap();
+        let hw = crate::realtime::runner::simulated_backend(&cfg, None, &sc).unwrap();
         let opts = EmulatorOptions {
             watchdog_timeout_us: watchdog_us,
             ..EmulatorOptions::default()
@@ -1220,7 +1220,7 @@ mod tests {
     /// phase tracker is fed synthetic arrivals).
     fn host_at(epoch: Instant, seq0: u32) -> UdpHardware {
         let cfg = ActuatorConfig::paper_prototype();
-        let cal = crate::protocol::Calibration::from_config(&cfg).unwrap();
+        let cal = crate::link::protocol::Calibration::from_config(&cfg).unwrap();
         let dec = SensorDecoder::new(&cfg, &cal, 50.0, 1e-3).unwrap();
         let sink = UdpSocket::bind("127.0.0.1:0").unwrap();
         let mut hw =

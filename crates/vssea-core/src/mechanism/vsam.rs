@@ -15,8 +15,8 @@
 //!   rollers, `-eta F_ax`: the `tau_s^dis` of Eq. 1.
 
 use crate::config::ActuatorConfig;
-use crate::elastica::{contact_state, roller_u_max};
 use crate::error::{ConfigError, ElasticaError};
+use crate::mechanism::elastica::{contact_state, roller_u_max};
 use libm::{cos, sin, tan};
 
 /// Why a large-deflection point is outside the mechanism's safe working range.

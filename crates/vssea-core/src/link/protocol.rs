@@ -61,7 +61,7 @@
 //! simulated sensors do. [`Watchdog`] is the device-side deadline on commands (default
 //! [`DEFAULT_WATCHDOG_US`]).
 //!
-//! [`Sensors`]: crate::sensors::Sensors
+//! [`Sensors`]: crate::plant::sensors::Sensors
 
 use crate::config::ActuatorConfig;
 use crate::fault::{check, SetupError};
@@ -208,7 +208,7 @@ bits! {
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct SensorFrame {
     /// Raw encoder counts `[motor 1 shaft, link, motor 2 shaft]` after quadrature decoding (the
-    /// order of [`Sensors::counts`](crate::sensors::Sensors::counts)).
+    /// order of [`Sensors::counts`](crate::plant::sensors::Sensors::counts)).
     pub counts: [i64; 3],
     /// Measured currents `[motor 1, motor 2]`, wire A (see [`Calibration::current_scale`]).
     pub currents: [f32; 2],
@@ -604,7 +604,7 @@ pub fn decode(buf: &[u8]) -> Result<Message, FrameError> {
 /// `q_g = (counts[0] - zero_counts[0]) * rad_per_count[0] / gear_ratio`,
 /// `q_l = (counts[1] - zero_counts[1]) * rad_per_count[1]`,
 /// `q_m2 = (counts[2] - zero_counts[2]) * rad_per_count[2]`; with zero offsets this is
-/// bit-for-bit the arithmetic of [`SensorModel`](crate::sensors::SensorModel), so a device
+/// bit-for-bit the arithmetic of [`SensorModel`](crate::plant::sensors::SensorModel), so a device
 /// that counts like the simulation reads like it. Differences of counts wrap (an `i64`
 /// overflow is a broken reading, caught by the host's plausibility checks, not a panic).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -779,8 +779,8 @@ impl Watchdog {
     }
 }
 
-/// Host side: raw sensor frames -> the loop's [`Sensors`](crate::sensors::Sensors), with the
-/// velocity estimator of [`SensorModel`](crate::sensors::SensorModel) (backward difference
+/// Host side: raw sensor frames -> the loop's [`Sensors`](crate::plant::sensors::Sensors), with the
+/// velocity estimator of [`SensorModel`](crate::plant::sensors::SensorModel) (backward difference
 /// over the nominal period `dt`, first-order low-pass at `velocity_cutoff` Hz; the first
 /// sample reads speed 0). Fed the counts the simulation's sensors produce, it returns their
 /// `Sensors` bit for bit, except the currents, which crossed the wire as f32.
@@ -794,7 +794,7 @@ impl Watchdog {
 pub struct SensorDecoder {
     cal: Calibration,
     eta: f64,
-    velocity: crate::sensors::VelocityEstimator,
+    velocity: crate::plant::sensors::VelocityEstimator,
     /// Tick and shaft angles of the last sample.
     last: Option<(u64, [f64; 3])>,
 }
@@ -818,7 +818,7 @@ impl SensorDecoder {
         Ok(SensorDecoder {
             cal: *cal,
             eta: config.eta(),
-            velocity: crate::sensors::VelocityEstimator::new(velocity_cutoff, dt)?,
+            velocity: crate::plant::sensors::VelocityEstimator::new(velocity_cutoff, dt)?,
             last: None,
         })
     }
@@ -836,7 +836,7 @@ impl SensorDecoder {
 
     /// Decode one frame as the sample of control tick `tick`.
     #[inline]
-    pub fn sample(&mut self, tick: u64, frame: &SensorFrame) -> crate::sensors::Sensors {
+    pub fn sample(&mut self, tick: u64, frame: &SensorFrame) -> crate::plant::sensors::Sensors {
         let shaft = [
             frame.counts[0].wrapping_sub(self.cal.zero_counts[0]) as f64
                 * self.cal.rad_per_count[0],
@@ -876,7 +876,7 @@ impl SensorDecoder {
         };
         self.last = Some((tick, shaft));
         let i = self.cal.currents_from_wire(frame.currents);
-        crate::sensors::Sensors::from_shafts(
+        crate::plant::sensors::Sensors::from_shafts(
             tick,
             frame.counts,
             shaft,
@@ -908,8 +908,8 @@ mod tests {
 
     #[test]
     fn calibration_reads_like_the_sensor_model() {
-        use crate::dynamics::State;
-        use crate::sensors::{SensorModel, SensorOptions};
+        use crate::plant::dynamics::State;
+        use crate::plant::sensors::{SensorModel, SensorOptions};
         let cfg = ActuatorConfig::paper_prototype();
         let cal = Calibration::from_config(&cfg).unwrap();
         let mut model = SensorModel::new(&cfg, &SensorOptions::default(), 1e-3).unwrap();
@@ -925,8 +925,8 @@ mod tests {
 
     #[test]
     fn decoder_reads_like_the_sensor_model() {
-        use crate::dynamics::State;
-        use crate::sensors::{SensorModel, SensorOptions};
+        use crate::plant::dynamics::State;
+        use crate::plant::sensors::{SensorModel, SensorOptions};
         let cfg = ActuatorConfig::paper_prototype();
         let dt = 1e-3;
         let cal = Calibration::from_config(&cfg).unwrap();

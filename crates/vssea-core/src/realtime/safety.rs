@@ -17,8 +17,8 @@
 use crate::config::ActuatorConfig;
 use crate::control::Commands;
 use crate::fault::{check, SetupError};
-use crate::hardware::Reading;
-use crate::protocol::DeviceStatus;
+use crate::link::protocol::DeviceStatus;
+use crate::plant::hardware::Reading;
 use core::f64::consts::TAU;
 use core::fmt;
 
@@ -75,7 +75,7 @@ pub struct SafetyLimits {
     /// thousands to millions of counts and is still caught.
     pub max_encoder_jump: [i64; 3],
     /// Consecutive stale readings (no new sample) before the link counts as lost. Default 5:
-    /// the device watchdog's 5 ms ([`DEFAULT_WATCHDOG_US`](crate::protocol::DEFAULT_WATCHDOG_US))
+    /// the device watchdog's 5 ms ([`DEFAULT_WATCHDOG_US`](crate::link::protocol::DEFAULT_WATCHDOG_US))
     /// at 1 kHz.
     pub max_missed_reads: u32,
 }
@@ -629,7 +629,7 @@ impl SafetyMonitor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sensors::Sensors;
+    use crate::plant::sensors::Sensors;
 
     fn cfg() -> ActuatorConfig {
         ActuatorConfig::paper_prototype()

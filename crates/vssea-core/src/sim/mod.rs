@@ -10,14 +10,17 @@
 //! references and commands computed from them, the driver currents applied over
 //! `[t_k, t_k+1]`, and the energies accumulated over `[0, t_k]`.
 
+#[cfg(feature = "std")]
+pub mod spec;
+
 use crate::config::ActuatorConfig;
+use crate::control::profile::Profile;
 use crate::control::{ActuatorController, ControllerConfig, Mode, Motor2Mode, References};
-use crate::dynamics::{Plant, PlantOptions, State, Wall};
 use crate::fault::{check, Faults, SetupError};
-use crate::hardware::{Hardware, SimulatedHardware};
 use crate::map::MapView;
-use crate::profile::Profile;
-use crate::sensors::{SensorModel, SensorOptions};
+use crate::plant::dynamics::{Plant, PlantOptions, State, Wall};
+use crate::plant::hardware::{Hardware, SimulatedHardware};
+use crate::plant::sensors::{SensorModel, SensorOptions};
 
 /// Initial condition: at rest.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -73,7 +76,7 @@ impl Scenario<'_> {
             controller: ControllerConfig::paper(config, mode),
             reference: Profile::Constant(0.0),
             stiffness: Profile::Constant(
-                crate::vsam::Vsam::new(config)
+                crate::mechanism::vsam::Vsam::new(config)
                     .map(|v| v.stiffness_range().1)
                     .unwrap_or(1.0),
             ),
@@ -183,7 +186,7 @@ pub struct Summary {
 
 /// Validate a scenario against `config` and set up the loop parts: the simulated actuator
 /// (plant options, wall, sensors, load, initial state) and the controller. The one set-up of
-/// [`run_into`] and [`runner::simulated_backend`](crate::runner::simulated_backend).
+/// [`run_into`] and [`runner::simulated_backend`](crate::realtime::runner::simulated_backend).
 pub(crate) fn setup<'a>(
     config: &ActuatorConfig,
     map: Option<MapView<'a>>,
@@ -375,7 +378,7 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::SpringModel;
+    use crate::plant::dynamics::SpringModel;
 
     #[test]
     fn channel_names_are_unique() {

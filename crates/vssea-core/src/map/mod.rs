@@ -15,8 +15,11 @@
 //! The stiffness a lookup returns is the exact q-derivative of the torque interpolant, so the
 //! two are consistent (integrating the looked-up stiffness over q gives the looked-up torque).
 
+#[cfg(feature = "std")]
+pub mod io;
+
 #[cfg(feature = "alloc")]
-use crate::vsam::{LdmPoint, Vsam};
+use crate::mechanism::vsam::{LdmPoint, Vsam};
 #[cfg(feature = "alloc")]
 use crate::{config::ActuatorConfig, error::MapError};
 #[cfg(feature = "alloc")]

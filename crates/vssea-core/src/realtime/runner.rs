@@ -50,10 +50,10 @@
 use crate::config::ActuatorConfig;
 use crate::control::{ActuatorController, Commands, ControlReport, References};
 use crate::fault::{check, SetupError};
-use crate::hardware::{Backend, BackendError, Reading, SimulatedHardware};
 use crate::map::MapView;
-use crate::realtime::{self, RealtimeGuard, RealtimeStatus};
-use crate::safety::{SafetyFault, SafetyLimits, SafetyMonitor};
+use crate::plant::hardware::{Backend, BackendError, Reading, SimulatedHardware};
+use crate::realtime::safety::{SafetyFault, SafetyLimits, SafetyMonitor};
+use crate::realtime::sched::{self, RealtimeGuard, RealtimeStatus};
 use crate::sim::Scenario;
 use core::fmt;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -91,7 +91,7 @@ pub struct RunOptions {
     /// emulator on the same cores).
     pub lead: Duration,
     /// Run the loop's thread (the caller's) under `SCHED_FIFO` at this priority
-    /// ([`realtime::PRIORITY_RANGE`]), its previous policy restored at the end; `None`
+    /// ([`sched::PRIORITY_RANGE`]), its previous policy restored at the end; `None`
     /// (default): the OS's normal policy. Without the privilege the run goes on at normal
     /// priority; [`RunSummary::realtime`] says which it was.
     pub realtime_priority: Option<u8>,
@@ -447,7 +447,7 @@ pub fn run_into<B: Backend + ?Sized>(
     let mut monitor = SafetyMonitor::new(&limits)?;
     check("run.spin", secs(opts.spin), 0.0, sc.dt)?;
     if let Some(p) = opts.realtime_priority {
-        let (lo, hi) = realtime::PRIORITY_RANGE;
+        let (lo, hi) = sched::PRIORITY_RANGE;
         check(
             "run.realtime_priority",
             f64::from(p),

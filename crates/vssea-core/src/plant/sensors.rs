@@ -14,8 +14,8 @@
 //!   (`oorandom`) seeded once: the same seed gives the same bits.
 
 use crate::config::ActuatorConfig;
-use crate::dynamics::State;
 use crate::fault::{check, SetupError};
+use crate::plant::dynamics::State;
 use core::f64::consts::TAU;
 use libm::{cos, exp, log, sqrt};
 

@@ -27,13 +27,13 @@
 //!
 //! Calibration lives here, not in [`ActuatorConfig`]: torque maps embed the actuator
 //! configuration they were built from and refuse any other, so recalibrating a bench (new
-//! zero offsets after every power-up) must not touch it (see [`crate::calibrate`]).
+//! zero offsets after every power-up) must not touch it (see [`crate::control::calibrate`]).
 
-use crate::calibrate::HomingOptions;
 use crate::config::{ActuatorConfig, ConfigFileError};
+use crate::control::calibrate::HomingOptions;
 use crate::fault::{check, SetupError};
-use crate::protocol::Calibration;
-use crate::safety::SafetyLimits;
+use crate::link::protocol::Calibration;
+use crate::realtime::safety::SafetyLimits;
 use core::fmt;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

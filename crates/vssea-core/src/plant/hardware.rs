@@ -16,11 +16,11 @@
 //! (`udp::UdpHardware`) and, through [`HardwareBackend`], for any plain [`Hardware`]. A user
 //! driver (the Python bindings wrap one) implements it directly.
 
+use crate::control::profile::Profile;
 use crate::control::Commands;
-use crate::dynamics::{Plant, StepReport};
-use crate::profile::Profile;
-use crate::protocol::DeviceStatus;
-use crate::sensors::{SensorModel, Sensors};
+use crate::link::protocol::DeviceStatus;
+use crate::plant::dynamics::{Plant, StepReport};
+use crate::plant::sensors::{SensorModel, Sensors};
 use core::fmt;
 
 /// An actuator the loop can drive.

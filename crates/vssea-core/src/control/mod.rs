@@ -15,10 +15,13 @@
 //! Delta_q)`. The torque the spring then applies to the link is `-tau_s(Delta_q)`, positive for
 //! a negative `Delta_q_ref`. `tests/paper_experiments.rs` checks the loop's direction.
 
+pub mod calibrate;
+pub mod profile;
+
 use crate::config::ActuatorConfig;
+use crate::control::profile::Sample;
 use crate::fault::{check, Faults, SetupError};
-use crate::profile::Sample;
-use crate::sensors::Sensors;
+use crate::plant::sensors::Sensors;
 use libm::cbrt;
 
 /// PID gains. Units are those of the loop: for the motor-1 loops (output torque at the gear
@@ -669,7 +672,7 @@ mod tests {
         let cfg = ActuatorConfig::paper_prototype();
         let ctl =
             ActuatorController::new(&cfg, &ControllerConfig::paper(&cfg, Mode::Off), 1e-3).unwrap();
-        let v = crate::vsam::Vsam::new(&cfg).unwrap();
+        let v = crate::mechanism::vsam::Vsam::new(&cfg).unwrap();
         let x = ctl.roller_for_stiffness(Sample {
             value: 200.0,
             rate: 10.0,

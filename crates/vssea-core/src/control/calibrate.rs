@@ -35,8 +35,8 @@
 use crate::config::ActuatorConfig;
 use crate::control::Commands;
 use crate::fault::{check, SetupError};
-use crate::hardware::{BackendError, Reading};
-use crate::protocol::{Calibration, DeviceStatus};
+use crate::link::protocol::{Calibration, DeviceStatus};
+use crate::plant::hardware::{BackendError, Reading};
 use core::fmt;
 
 /// Which roller end stop to home against.
@@ -648,7 +648,7 @@ fn start_counts(c: &Calibrator, sign: f64) -> i64 {
 /// (`real_time`; else as fast as the backend answers, for the in-process simulation), until
 /// done, failed, or `stop` is set. The backend gets [`Backend::safe_stop`] on every exit.
 #[cfg(feature = "std")]
-pub fn calibrate<B: crate::hardware::Backend + ?Sized>(
+pub fn calibrate<B: crate::plant::hardware::Backend + ?Sized>(
     backend: &mut B,
     config: &ActuatorConfig,
     nominal: &Calibration,
@@ -659,8 +659,8 @@ pub fn calibrate<B: crate::hardware::Backend + ?Sized>(
 ) -> Result<(Calibration, CalibrationReport), CalibrationError> {
     use std::time::{Duration, Instant};
     let mut cal = Calibrator::new(config, nominal, opts, dt)?;
-    struct Guard<'b, B: crate::hardware::Backend + ?Sized>(&'b mut B);
-    impl<B: crate::hardware::Backend + ?Sized> Drop for Guard<'_, B> {
+    struct Guard<'b, B: crate::plant::hardware::Backend + ?Sized>(&'b mut B);
+    impl<B: crate::plant::hardware::Backend + ?Sized> Drop for Guard<'_, B> {
         fn drop(&mut self) {
             self.0.safe_stop();
         }

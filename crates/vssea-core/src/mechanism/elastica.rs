@@ -9,8 +9,8 @@
 //! incomplete elliptic integrals of parameter `m`, evaluated as Carlson symmetric integrals
 //! (`carlson`). Every formula used here is derived in `docs/mechanics.md`.
 
-use crate::carlson::{rf_rd, rf_rd_rdx};
 use crate::error::ElasticaError;
+use crate::mechanism::carlson::{rf_rd, rf_rd_rdx};
 use libm::{atan2, cos, exp, log, sin, sqrt};
 
 /// Largest dimensionless load accepted by [`tip_load`]. Beyond about 1e4 the primary branch is

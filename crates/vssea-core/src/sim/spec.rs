@@ -26,10 +26,10 @@
 //! ```
 
 use crate::config::ActuatorConfig;
+use crate::control::profile::Profile;
 use crate::control::{Derivative, Mode, Motor2Mode, PidConfig, PidGains};
-use crate::dynamics::{CurrentLimit, SpringModel, Wall, WallSide};
 use crate::fault::{Faults, SetupError};
-use crate::profile::Profile;
+use crate::plant::dynamics::{CurrentLimit, SpringModel, Wall, WallSide};
 use crate::sim::{Initial, Scenario};
 use core::fmt;
 use serde::de::{self, Deserializer, Visitor};
@@ -393,7 +393,7 @@ pub enum SpringSpec {
     Linear(#[serde(deserialize_with = "num")] f64),
 }
 
-/// Sensor options ([`SensorOptions`](crate::sensors::SensorOptions)); omitted fields keep
+/// Sensor options ([`SensorOptions`](crate::plant::sensors::SensorOptions)); omitted fields keep
 /// their defaults.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -424,7 +424,7 @@ pub enum CurrentLimitSpec {
     PeakThenContinuous,
 }
 
-/// Plant model options ([`PlantOptions`](crate::dynamics::PlantOptions)); omitted fields keep
+/// Plant model options ([`PlantOptions`](crate::plant::dynamics::PlantOptions)); omitted fields keep
 /// their defaults.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
