@@ -38,6 +38,14 @@ pub enum SetupError {
         /// Values required.
         needed: usize,
     },
+    /// The backend runs only on the `needs` clock (`wall` or `stepped`), the run was given
+    /// the other.
+    ClockMismatch {
+        /// The clock the backend needs.
+        needs: &'static str,
+        /// The clock given.
+        given: &'static str,
+    },
 }
 
 impl fmt::Display for SetupError {
@@ -68,6 +76,11 @@ impl fmt::Display for SetupError {
             SetupError::BufferTooShort { len, needed } => {
                 write!(f, "output buffer holds {len} values, {needed} are needed")
             }
+            SetupError::ClockMismatch { needs, given } => write!(
+                f,
+                "the backend runs on the {needs} clock, the run was given the {given} clock \
+                 (a device on its own clock needs the wall clock; a stepped link, the stepped clock)"
+            ),
         }
     }
 }
@@ -160,6 +173,20 @@ impl core::ops::BitOrAssign for Faults {
         self.0 |= rhs.0;
     }
 }
+
+/// Every fault bit with its `snake_case` name, in bit order (the `faults` channel and
+/// [`Summary::faults`](crate::sim::Summary::faults) are sets of these).
+pub const FAULT_NAMES: &[(&str, Faults)] = &[
+    ("current_limit_m1", Faults::CURRENT_LIMIT_M1),
+    ("current_limit_m2", Faults::CURRENT_LIMIT_M2),
+    ("thermal_limit", Faults::THERMAL_LIMIT),
+    ("deflection_stop", Faults::DEFLECTION_STOP),
+    ("roller_stop", Faults::ROLLER_STOP),
+    ("map_out_of_range", Faults::MAP_OUT_OF_RANGE),
+    ("unsafe_deflection", Faults::UNSAFE_DEFLECTION),
+    ("control_saturated", Faults::CONTROL_SATURATED),
+    ("wall_contact", Faults::WALL_CONTACT),
+];
 
 #[cfg(test)]
 mod tests {

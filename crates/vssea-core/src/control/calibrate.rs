@@ -2,8 +2,9 @@
 //! end stop for the motor-2 zero. The procedure is a `no_std` state machine ([`Calibrator`]):
 //! feed it one [`Reading`] per tick, send the commands it returns, until it returns the new
 //! [`Calibration`] and a [`CalibrationReport`], or a [`CalibrationError`] that says in plain
-//! words what went wrong. [`calibrate`] (feature `std`) runs it against any [`Backend`] on
-//! absolute deadlines and stops the backend safely on every exit.
+//! words what went wrong. It is a [`LoopController`]: the run manager
+//! (`realtime::manager::run_calibration`, feature `std`) hosts it on any backend and clock,
+//! with the same cycle, safety checks, log and safe stop as a scenario.
 //!
 //! # The procedure
 //!
@@ -150,6 +151,14 @@ pub enum CalibrationError {
     NotEnabled,
     /// The device watchdog is tripped (reset it first).
     WatchdogTripped,
+    /// A host safety check stopped the calibration at `tick` (the manager's monitor: the
+    /// link was lost, the device reported a trip or a fault, a speed or current limit).
+    Safety {
+        /// The fault.
+        fault: crate::realtime::safety::SafetyFault,
+        /// The tick it was raised at (0: on the first reading, so it was there before).
+        tick: u64,
+    },
     /// The device reports a driver, encoder or e-stop fault.
     DeviceFault {
         /// Status bits.
@@ -201,6 +210,13 @@ impl CalibrationError {
             CalibrationError::NoReadings { .. } => "no_readings",
             CalibrationError::NotEnabled => "not_enabled",
             CalibrationError::WatchdogTripped => "watchdog_tripped",
+            CalibrationError::Safety { fault, .. } => match fault {
+                crate::realtime::safety::SafetyFault::WatchdogTripped => "watchdog_tripped",
+                crate::realtime::safety::SafetyFault::LinkLost { .. } => "no_readings",
+                crate::realtime::safety::SafetyFault::DeviceFault { .. } => "device_fault",
+                crate::realtime::safety::SafetyFault::DeviceDisabled => "not_enabled",
+                f => f.name(),
+            },
             CalibrationError::DeviceFault { .. } => "device_fault",
             CalibrationError::NotAtRest { .. } => "not_at_rest",
             CalibrationError::NoMotion { .. } => "no_motion",
@@ -229,6 +245,25 @@ impl fmt::Display for CalibrationError {
                 f,
                 "the device watchdog is tripped: send a watchdog reset before calibrating"
             ),
+            CalibrationError::Safety {
+                fault: crate::realtime::safety::SafetyFault::WatchdogTripped,
+                tick: 0,
+            } => write!(
+                f,
+                "the device watchdog was already tripped before the calibration began (latched \
+                 by an earlier session): send a watchdog reset (`vssea device reset ADDR`) first"
+            ),
+            CalibrationError::Safety {
+                fault: crate::realtime::safety::SafetyFault::WatchdogTripped,
+                tick,
+            } => write!(
+                f,
+                "the device watchdog tripped during the calibration, at tick {tick}: the host's \
+                 commands stopped reaching the device in time (a stalled host or a lossy link)"
+            ),
+            CalibrationError::Safety { fault, tick } => {
+                write!(f, "calibration stopped at tick {tick} by a safety check: {fault}")
+            }
             CalibrationError::DeviceFault { status } => write!(
                 f,
                 "the device reports a driver, encoder or e-stop fault (status bits {status:#06x})"
@@ -339,6 +374,7 @@ pub struct Calibrator {
     history: [i64; WINDOW],
     seen: usize,
     done: bool,
+    outcome: Option<Result<(Calibration, CalibrationReport), CalibrationError>>,
 }
 
 /// Stale readings in a row that mean the encoders or the link are dead.
@@ -385,6 +421,7 @@ impl Calibrator {
             history: [0; WINDOW],
             seen: 0,
             done: false,
+            outcome: None,
         })
     }
 
@@ -644,52 +681,57 @@ fn start_counts(c: &Calibrator, sign: f64) -> i64 {
     }
 }
 
-/// Run the calibration against `backend` at the period `dt` (s): on absolute deadlines
-/// (`real_time`; else as fast as the backend answers, for the in-process simulation), until
-/// done, failed, or `stop` is set. The backend gets [`Backend::safe_stop`] on every exit.
-#[cfg(feature = "std")]
-pub fn calibrate<B: crate::plant::hardware::Backend + ?Sized>(
-    backend: &mut B,
-    config: &ActuatorConfig,
-    nominal: &Calibration,
-    opts: &HomingOptions,
-    dt: f64,
-    real_time: bool,
-    stop: &std::sync::atomic::AtomicBool,
-) -> Result<(Calibration, CalibrationReport), CalibrationError> {
-    use std::time::{Duration, Instant};
-    let mut cal = Calibrator::new(config, nominal, opts, dt)?;
-    struct Guard<'b, B: crate::plant::hardware::Backend + ?Sized>(&'b mut B);
-    impl<B: crate::plant::hardware::Backend + ?Sized> Drop for Guard<'_, B> {
-        fn drop(&mut self) {
-            self.0.safe_stop();
-        }
+impl Calibrator {
+    /// What the procedure ended with: the calibration and its report, or why it failed
+    /// (`None` while it runs).
+    pub fn outcome(&self) -> Option<Result<(Calibration, CalibrationReport), CalibrationError>> {
+        self.outcome
     }
-    let g = Guard(backend);
-    g.0.prepare().map_err(CalibrationError::Backend)?;
-    let start = Instant::now();
-    let period_ns = (dt * 1e9).round() as u64;
-    let mut k = 0u64;
-    loop {
-        if stop.load(std::sync::atomic::Ordering::Relaxed) {
-            return Err(CalibrationError::Stopped);
-        }
-        if real_time {
-            let due = start + Duration::from_nanos(period_ns.saturating_mul(k));
-            let now = Instant::now();
-            if due > now {
-                std::thread::sleep(due - now);
+
+    /// Record an end the manager saw (a safety fault, a backend error, the stop flag) if the
+    /// procedure itself has not ended.
+    pub fn abort(&mut self, e: CalibrationError) {
+        self.done = true;
+        self.outcome.get_or_insert(Err(e));
+    }
+
+    /// Ticks the procedure may take at most: its timeout at `dt`, and the tick that notices.
+    pub fn max_ticks(&self) -> u64 {
+        libm::ceil(self.opts.timeout / self.dt) as u64 + 2
+    }
+}
+
+impl crate::control::LoopController for Calibrator {
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    fn max_ticks(&self) -> u64 {
+        Calibrator::max_ticks(self)
+    }
+
+    /// Before the zeros are known the angles mean nothing: no deflection or roller limit.
+    fn safety_scope(&self) -> crate::control::SafetyScope {
+        crate::control::SafetyScope::UNCALIBRATED
+    }
+
+    fn update(
+        &mut self,
+        tick: u64,
+        reading: &Reading,
+        _log: &mut crate::control::ControlLog,
+    ) -> crate::control::ControlStep {
+        use crate::control::ControlStep;
+        match self.step(tick, reading) {
+            CalStep::Command { commands, enable } => ControlStep::Send { commands, enable },
+            CalStep::Done(cal, rep) => {
+                self.outcome = Some(Ok((cal, rep)));
+                ControlStep::Done
+            }
+            CalStep::Failed(e) => {
+                self.outcome = Some(Err(e));
+                ControlStep::Failed
             }
         }
-        let r = g.0.sample(k).map_err(CalibrationError::Backend)?;
-        match cal.step(k, &r) {
-            CalStep::Command { commands, enable } => {
-                g.0.apply(&commands, enable)
-                    .map_err(CalibrationError::Backend)?
-            }
-            CalStep::Done(c, rep) => return Ok((c, rep)),
-            CalStep::Failed(e) => return Err(e),
-        }
-        k += 1;
     }
 }

@@ -16,7 +16,10 @@
 //! a negative `Delta_q_ref`. `tests/paper_experiments.rs` checks the loop's direction.
 
 pub mod calibrate;
+pub mod loop_controller;
 pub mod profile;
+
+pub use loop_controller::{ControlLog, ControlStep, LoopController, SafetyScope};
 
 use crate::config::ActuatorConfig;
 use crate::control::profile::Sample;

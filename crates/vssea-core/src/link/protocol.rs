@@ -13,7 +13,7 @@
 //! |----------|------|----------------|--------------------------------------------------------|
 //! | 0        | 2    | magic          | `0x56 0x53` (ASCII `"VS"`)                             |
 //! | 2        | 1    | version        | [`VERSION`] (1)                                        |
-//! | 3        | 1    | type           | [`MsgType`]: 1 sensors, 2 command, 3 watchdog reset    |
+//! | 3        | 1    | type           | [`MsgType`]: 1 sensors, 2 command, 3 watchdog reset, 4 step, 5 release |
 //! | 4        | 4    | sequence       | u32, per sender: +1 per frame sent, wraps at 2^32      |
 //! | 8        | 8    | timestamp      | u64, µs on the sender's monotonic clock                |
 //! | 16       | 2    | payload length | u16, bytes; must equal the type's length below         |
@@ -43,6 +43,19 @@
 //! **Watchdog reset** (type 3, host -> device, n = 0): clears a latched watchdog trip; the
 //! device applies set-points again from the next valid command. A separate message, not a
 //! command flag, so that a host repeating stale commands cannot clear the latch.
+//!
+//! **Step** (type 4, both directions, n = 8): u64, a period index; the clock of a *stepped*
+//! link (virtual time: a period ends only when both sides have done their part, so a run
+//! over sockets gives the same bits under any load). Host -> device `Step(k)`: the host is
+//! done with everything before period `k` (its command answering sample `k - 1` was sent):
+//! run period `k`. Device -> host `Step(k)`: period `k`'s sample phase is over (its sensor
+//! frame, if the link did not lose it, was sent before). Step frames are the clock, not
+//! data: fault injection never touches them, and they carry the sender's next sequence number
+//! without taking it (so a device's sensor frames stay numbered one per period). A device on
+//! its own (wall) clock drops them.
+//!
+//! **Release** (type 5, host -> device, n = 0): the host ends its session (a stepped device
+//! then waits, its virtual time still, for the next host).
 //!
 //! Checks, in order (the first failure is the error): magic, version, length (truncated or
 //! trailing bytes), CRC, type, payload length, values. Values must be finite and inside
@@ -96,6 +109,10 @@ pub enum MsgType {
     Command = 2,
     /// Host -> device: clear a latched watchdog trip.
     ResetWatchdog = 3,
+    /// Both directions: the period clock of a stepped link (a u64 period index).
+    Step = 4,
+    /// Host -> device: the host ends its session.
+    Release = 5,
 }
 
 impl MsgType {
@@ -105,6 +122,8 @@ impl MsgType {
             1 => Some(MsgType::Sensors),
             2 => Some(MsgType::Command),
             3 => Some(MsgType::ResetWatchdog),
+            4 => Some(MsgType::Step),
+            5 => Some(MsgType::Release),
             _ => None,
         }
     }
@@ -114,7 +133,8 @@ impl MsgType {
         match self {
             MsgType::Sensors => SENSORS_LEN,
             MsgType::Command => COMMAND_LEN,
-            MsgType::ResetWatchdog => 0,
+            MsgType::ResetWatchdog | MsgType::Release => 0,
+            MsgType::Step => 8,
         }
     }
 
@@ -129,6 +149,8 @@ impl MsgType {
             MsgType::Sensors => "sensors",
             MsgType::Command => "command",
             MsgType::ResetWatchdog => "watchdog reset",
+            MsgType::Step => "step",
+            MsgType::Release => "release",
         }
     }
 }
@@ -236,6 +258,10 @@ pub enum Payload {
     Command(CommandFrame),
     /// Clear the latched watchdog trip (type 3).
     ResetWatchdog,
+    /// The stepped link's clock: a period index (type 4).
+    Step(u64),
+    /// The host ends its session (type 5).
+    Release,
 }
 
 impl Payload {
@@ -245,6 +271,8 @@ impl Payload {
             Payload::Sensors(_) => MsgType::Sensors,
             Payload::Command(_) => MsgType::Command,
             Payload::ResetWatchdog => MsgType::ResetWatchdog,
+            Payload::Step(_) => MsgType::Step,
+            Payload::Release => MsgType::Release,
         }
     }
 
@@ -262,7 +290,7 @@ impl Payload {
                 check_current("command.current_m2", c.currents[1])?;
                 check_bits("command.flags", c.flags.reserved())
             }
-            Payload::ResetWatchdog => Ok(()),
+            Payload::ResetWatchdog | Payload::Step(_) | Payload::Release => Ok(()),
         }
     }
 }
@@ -523,7 +551,8 @@ pub fn encode(msg: &Message, out: &mut [u8]) -> Result<usize, FrameError> {
             }
             w.put(&c.flags.0.to_le_bytes());
         }
-        Payload::ResetWatchdog => {}
+        Payload::Step(k) => w.put(&k.to_le_bytes()),
+        Payload::ResetWatchdog | Payload::Release => {}
     }
     let crc = crc32fast::hash(&w.buf[..HEADER_LEN + n]);
     w.put(&crc.to_le_bytes());
@@ -590,6 +619,8 @@ pub fn decode(buf: &[u8]) -> Result<Message, FrameError> {
             flags: CommandFlags(r.u16()),
         }),
         MsgType::ResetWatchdog => Payload::ResetWatchdog,
+        MsgType::Step => Payload::Step(u64::from_le_bytes(r.take())),
+        MsgType::Release => Payload::Release,
     };
     payload.validate()?;
     Ok(Message {

@@ -13,7 +13,7 @@
 //! reading comes with the device status and whether it is a new sample, writes carry the
 //! enable flag, both can fail with a [`BackendError`], and [`Backend::safe_stop`] zeroes the
 //! currents. It is implemented for [`SimulatedHardware`], for the UDP device
-//! (`udp::UdpHardware`) and, through [`HardwareBackend`], for any plain [`Hardware`]. A user
+//! (`link::host::UdpHardware`) and, through [`HardwareBackend`], for any plain [`Hardware`]. A user
 //! driver (the Python bindings wrap one) implements it directly.
 
 use crate::control::profile::Profile;
@@ -43,6 +43,14 @@ pub struct SimulatedHardware<'a> {
     encoder_offset: [i64; 3],
     enabled: bool,
     stopped: bool,
+    wire: bool,
+}
+
+/// A current at the wire protocol's precision: f32, within its sanity bound.
+#[inline]
+fn wire_amps(i: f64) -> f64 {
+    let b = crate::link::protocol::CURRENT_BOUND;
+    f64::from((i as f32).clamp(-b, b))
 }
 
 impl<'a> SimulatedHardware<'a> {
@@ -57,7 +65,17 @@ impl<'a> SimulatedHardware<'a> {
             encoder_offset: [0; 3],
             enabled: false,
             stopped: false,
+            wire: false,
         }
+    }
+
+    /// Round the current set-points and the measured currents as the wire protocol does
+    /// (f32, at most `CURRENT_BOUND`), so this in-process actuator behaves exactly like the
+    /// same simulation behind the protocol (the device emulator with a nominal calibration).
+    /// Default off.
+    pub fn with_wire_precision(mut self, on: bool) -> Self {
+        self.wire = on;
+        self
     }
 
     /// Raw counts read at zero angle `[motor 1, link, motor 2]`: an incremental encoder counts
@@ -106,6 +124,10 @@ impl Hardware for SimulatedHardware<'_> {
         for (c, o) in s.counts.iter_mut().zip(self.encoder_offset) {
             *c = c.wrapping_add(o);
         }
+        if self.wire {
+            s.i_m1 = wire_amps(s.i_m1);
+            s.i_m2 = wire_amps(s.i_m2);
+        }
         s
     }
 
@@ -113,7 +135,12 @@ impl Hardware for SimulatedHardware<'_> {
     fn write(&mut self, commands: &Commands) {
         let load = self.load_now();
         self.last_load = load;
-        self.last = self.plant.step([commands.i_m1, commands.i_m2], load);
+        let i = if self.wire {
+            [wire_amps(commands.i_m1), wire_amps(commands.i_m2)]
+        } else {
+            [commands.i_m1, commands.i_m2]
+        };
+        self.last = self.plant.step(i, load);
     }
 }
 
@@ -165,10 +192,30 @@ impl fmt::Display for BackendError {
 #[cfg(feature = "std")]
 impl std::error::Error for BackendError {}
 
+/// Which clocks a [`Backend`] can run under (the run manager refuses a mismatch before
+/// anything is sent).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackendTiming {
+    /// Any clock: the backend does what it is asked when it is asked (the simulated actuator,
+    /// a user driver).
+    Any,
+    /// The backend has its own clock in real time (a device on the wall clock): only the
+    /// wall clock follows it.
+    OwnClock,
+    /// The backend is stepped in virtual time (a device on the stepped link clock): only the
+    /// stepped clock.
+    Stepped,
+}
+
 /// What the real-time runner and the calibration drive: `read -> update -> write` with the
 /// device status, the enable flag, errors and a safe stop. Object safe. Its methods are named
 /// apart from [`Hardware`]'s (`sample`, `apply`) so that both traits can be in scope.
 pub trait Backend {
+    /// Which clocks this backend runs under. Default [`BackendTiming::Any`].
+    fn timing(&self) -> BackendTiming {
+        BackendTiming::Any
+    }
+
     /// Called once before the clock starts (the UDP device waits for the device's first
     /// frame, so that the host's deadlines fall just after the device's sends). Default: ready.
     fn prepare(&mut self) -> Result<(), BackendError> {
@@ -197,6 +244,12 @@ pub trait Backend {
     /// Safe stop: zero current, drivers disabled, from now on. Best effort: never fails, may
     /// be called more than once.
     fn safe_stop(&mut self);
+
+    /// After [`safe_stop`](Backend::safe_stop): whether the device confirmed its drivers
+    /// disabled (`None`: this backend cannot say, or no safe stop yet).
+    fn stop_confirmed(&self) -> Option<bool> {
+        None
+    }
 }
 
 impl Backend for SimulatedHardware<'_> {

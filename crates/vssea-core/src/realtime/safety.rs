@@ -15,7 +15,7 @@
 //! ([`SafetyLimits::from_config`]); each field says where its default comes from.
 
 use crate::config::ActuatorConfig;
-use crate::control::Commands;
+use crate::control::{Commands, SafetyScope};
 use crate::fault::{check, SetupError};
 use crate::link::protocol::DeviceStatus;
 use crate::plant::hardware::Reading;
@@ -420,6 +420,7 @@ pub struct SafetyMonitor {
     confirmed: bool,
     unconfirmed: u32,
     latched: Option<SafetyFault>,
+    scope: SafetyScope,
 }
 
 /// A value more than this fraction above a current limit trips (f32 rounding passes).
@@ -437,7 +438,13 @@ impl SafetyMonitor {
             confirmed: false,
             unconfirmed: 0,
             latched: None,
+            scope: SafetyScope::ALL,
         })
+    }
+
+    /// Which checks apply (default all; a calibration checks no calibrated position).
+    pub fn set_scope(&mut self, scope: SafetyScope) {
+        self.scope = scope;
     }
 
     /// The limits in use.
@@ -463,7 +470,7 @@ impl SafetyMonitor {
 
     /// Clear the latch and forget the history (the next reading starts afresh).
     pub fn reset(&mut self) {
-        let limits = self.limits;
+        let (limits, scope) = (self.limits, self.scope);
         *self = SafetyMonitor {
             limits,
             last: None,
@@ -472,6 +479,7 @@ impl SafetyMonitor {
             confirmed: false,
             unconfirmed: 0,
             latched: None,
+            scope,
         };
     }
 
@@ -565,7 +573,7 @@ impl SafetyMonitor {
             }
         }
         self.last = Some((tick, s.tick, s.counts));
-        if !(s.deflection.abs() <= lim.max_deflection) {
+        if self.scope.positions && !(s.deflection.abs() <= lim.max_deflection) {
             return Err(SafetyFault::Deflection {
                 value: s.deflection,
                 limit: lim.max_deflection,
@@ -588,7 +596,7 @@ impl SafetyMonitor {
                 });
             }
         }
-        if !(s.x_r >= lim.roller_min && s.x_r <= lim.roller_max) {
+        if self.scope.positions && !(s.x_r >= lim.roller_min && s.x_r <= lim.roller_max) {
             return Err(SafetyFault::RollerTravel {
                 value: s.x_r,
                 min: lim.roller_min,

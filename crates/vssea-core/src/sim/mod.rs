@@ -15,11 +15,14 @@ pub mod spec;
 
 use crate::config::ActuatorConfig;
 use crate::control::profile::Profile;
-use crate::control::{ActuatorController, ControllerConfig, Mode, Motor2Mode, References};
+use crate::control::{
+    ActuatorController, ControlLog, ControlStep, ControllerConfig, LoopController, Mode,
+    Motor2Mode, References,
+};
 use crate::fault::{check, Faults, SetupError};
 use crate::map::MapView;
 use crate::plant::dynamics::{Plant, PlantOptions, State, Wall};
-use crate::plant::hardware::{Hardware, SimulatedHardware};
+use crate::plant::hardware::{Hardware, Reading, SimulatedHardware};
 use crate::plant::sensors::{SensorModel, SensorOptions};
 
 /// Initial condition: at rest.
@@ -326,6 +329,69 @@ pub fn run_into(
 
 // The row above must list every channel once, in order.
 const _: () = assert!(CHANNELS.len() == Channel::FaultBits as usize + 1);
+
+/// A scenario's controller and references as a [`LoopController`]: what the run manager
+/// hosts to run a scenario on a backend (the plant, load, wall and initial state are the
+/// backend's world). A stale reading sends nothing (the device holds its last command under
+/// its watchdog); the controller is not updated on it.
+#[derive(Clone, Copy, Debug)]
+pub struct ScenarioController<'a> {
+    ctl: ActuatorController,
+    reference: Profile<'a>,
+    stiffness: Profile<'a>,
+    dt: f64,
+    ticks: u64,
+}
+
+impl<'a> ScenarioController<'a> {
+    /// The controller of `sc` for `config` (validated as [`run_into`] validates it).
+    pub fn new(config: &ActuatorConfig, sc: &Scenario<'a>) -> Result<Self, SetupError> {
+        check("scenario.duration", sc.duration, 0.0, 1e7)?;
+        check("scenario.dt", sc.dt, 1e-6, 1.0)?;
+        sc.reference.validate("scenario.reference")?;
+        sc.stiffness.validate("scenario.stiffness")?;
+        Ok(ScenarioController {
+            ctl: ActuatorController::new(config, &sc.controller, sc.dt)?,
+            reference: sc.reference,
+            stiffness: sc.stiffness,
+            dt: sc.dt,
+            ticks: sc.ticks() as u64,
+        })
+    }
+}
+
+impl LoopController for ScenarioController<'_> {
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    fn max_ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    fn update(&mut self, tick: u64, reading: &Reading, log: &mut ControlLog) -> ControlStep {
+        let refs = References {
+            motor1: self.reference.at(tick, self.dt),
+            motor2: self.stiffness.at(tick, self.dt),
+        };
+        log.reference = refs.motor1.value;
+        log.reference_rate = refs.motor1.rate;
+        log.ref_stiffness = refs.motor2.value;
+        if !reading.fresh {
+            return ControlStep::Hold;
+        }
+        let (commands, rep) = self.ctl.update(&reading.sensors, &refs);
+        log.ref_x_r = rep.roller_ref;
+        log.error = rep.error;
+        log.tau_m = rep.tau_m;
+        log.tau_m2 = rep.tau_m2;
+        log.faults = u32::from(rep.faults.0);
+        ControlStep::Send {
+            commands,
+            enable: true,
+        }
+    }
+}
 
 /// An owned recording: `CHANNELS.len()` channels of `ticks` values each.
 #[cfg(feature = "alloc")]

@@ -40,19 +40,7 @@ use std::vec::Vec;
 /// channels). The bindings allocate the recording before the loop runs; this bounds it.
 pub const MAX_TICKS: usize = 3_600_000;
 
-/// Every fault bit with its `snake_case` name, in bit order (the `faults` channel and
-/// [`Summary::faults`](crate::sim::Summary::faults) are sets of these).
-pub const FAULT_NAMES: &[(&str, Faults)] = &[
-    ("current_limit_m1", Faults::CURRENT_LIMIT_M1),
-    ("current_limit_m2", Faults::CURRENT_LIMIT_M2),
-    ("thermal_limit", Faults::THERMAL_LIMIT),
-    ("deflection_stop", Faults::DEFLECTION_STOP),
-    ("roller_stop", Faults::ROLLER_STOP),
-    ("map_out_of_range", Faults::MAP_OUT_OF_RANGE),
-    ("unsafe_deflection", Faults::UNSAFE_DEFLECTION),
-    ("control_saturated", Faults::CONTROL_SATURATED),
-    ("wall_contact", Faults::WALL_CONTACT),
-];
+pub use crate::fault::FAULT_NAMES;
 
 /// The names of the faults in `faults`, in bit order.
 pub fn fault_names(faults: Faults) -> impl Iterator<Item = &'static str> {

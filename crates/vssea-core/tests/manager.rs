@@ -1,18 +1,20 @@
-//! Contract: the real-time runner runs the very loop of `sim::run_into`, accounts for every
-//! tick, and stops safely on every exit.
+//! Contract: the run manager runs the very loop of `sim::run_into`, accounts for every tick,
+//! and stops safely on every exit. Time is a dependency: nothing here reads the machine's
+//! clock, so every figure is exact under any load.
 //!
-//! - Free run against the in-process simulated actuator reproduces `sim::run_into` bit for
-//!   bit on every shared channel (sensors, references, controller terms, currents, faults),
-//!   with and without a torque map.
-//! - Real-time pacing gives the same bits on every executed tick before the first skipped
-//!   deadline, and `rows == executed + missed` whatever the machine's load.
-//! - The overrun policy: a tick that overruns by whole periods makes the runner skip those
-//!   deadlines (logged, counted, not caught up); consecutive overruns raise the `overruns`
-//!   fault. These tests inject delays of whole periods, so a loaded machine can only add
-//!   lateness: they assert lower bounds and accounting, never a timing figure.
+//! - On the stepped clock against the in-process simulated actuator, the manager reproduces
+//!   `sim::run_into` bit for bit on every shared channel (sensors, references, controller
+//!   terms, currents, faults), with and without a torque map, in every mode.
+//! - The schedule's policy, on a scripted clock (time passes only where the test says: a
+//!   backend call that "takes" 3.5 ms moves it by 3.5 ms): a tick that overruns by whole
+//!   periods makes the manager skip those deadlines (logged, counted, not caught up);
+//!   consecutive overruns raise the `overruns` fault at exactly the limit.
 //! - Stop flag, safety fault, backend error, observer stop and a panic all end in a safe stop
-//!   with the log kept.
+//!   with the log kept; the fault log says what happened, built in the core.
+//! - A backend on its own clock refuses the stepped clock, a stepped one the wall clock.
 
+use std::cell::Cell;
+use std::rc::Rc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use vssea_core::control::profile::Profile;
@@ -20,8 +22,10 @@ use vssea_core::control::{Commands, Mode, Motor2Mode};
 use vssea_core::map::{BuildOptions, TorqueMap};
 use vssea_core::plant::dynamics::{SpringModel, Wall, WallSide};
 use vssea_core::plant::hardware::{Backend, BackendError, Reading, SimulatedHardware};
-use vssea_core::realtime::runner::{
-    channel_index, run, simulated_backend, Pacing, RunOptions, StopReason, RUN_CHANNELS,
+use vssea_core::realtime::clock::{Clock, SteppedClock};
+use vssea_core::realtime::log::{channel_index, RUN_CHANNELS};
+use vssea_core::realtime::manager::{
+    run_scenario, simulated_backend, RunLog, RunOptions, StopReason,
 };
 use vssea_core::realtime::safety::{SafetyFault, SafetyLimits};
 use vssea_core::sim;
@@ -55,11 +59,47 @@ const SHARED: &[&str] = &[
 mod busy;
 use busy::busy_scenario;
 
-fn free_run() -> RunOptions {
-    RunOptions {
-        pacing: Pacing::FreeRun,
-        ..RunOptions::default()
+fn opts(cfg: &ActuatorConfig) -> RunOptions {
+    RunOptions::for_config(cfg, 1e-3).unwrap()
+}
+
+/// A clock the test moves: time passes only when a backend call says it took time
+/// ([`ScriptedClock::spend`]) or when the manager waits for a deadline (it jumps there). Not
+/// virtual: the manager judges lateness, overruns and skipped deadlines on it as on the wall
+/// clock, but every figure is exact.
+#[derive(Clone, Default)]
+struct ScriptedClock(Rc<Cell<Duration>>);
+
+impl ScriptedClock {
+    fn spend(&self, d: Duration) {
+        self.0.set(self.0.get() + d);
     }
+}
+
+impl Clock for ScriptedClock {
+    fn now(&self) -> Duration {
+        self.0.get()
+    }
+    fn wait_until(&mut self, t: Duration) {
+        if t > self.0.get() {
+            self.0.set(t);
+        }
+    }
+    fn is_virtual(&self) -> bool {
+        false
+    }
+}
+
+/// Run `sc` on the stepped clock.
+fn run<B: Backend + ?Sized>(
+    cfg: &ActuatorConfig,
+    sc: &sim::Scenario<'_>,
+    be: &mut B,
+    opts: &RunOptions,
+    stop: &AtomicBool,
+    observer: &mut dyn FnMut(&vssea_core::realtime::log::TickRow) -> bool,
+) -> Result<RunLog, vssea_core::fault::SetupError> {
+    run_scenario(cfg, sc, be, &mut SteppedClock::new(), opts, stop, observer)
 }
 
 fn never_stop() -> AtomicBool {
@@ -67,11 +107,7 @@ fn never_stop() -> AtomicBool {
 }
 
 /// Compare every shared channel bit for bit over rows `0..rows` where `keep(row)`.
-fn assert_same_bits(
-    sim: &sim::Recording,
-    log: &vssea_core::realtime::runner::RunLog,
-    keep: impl Fn(usize) -> bool,
-) -> usize {
+fn assert_same_bits(sim: &sim::Recording, log: &RunLog, keep: impl Fn(usize) -> bool) -> usize {
     let mut compared = 0;
     for name in SHARED {
         let a = sim.channel(name).unwrap();
@@ -98,7 +134,7 @@ fn assert_same_bits(
 }
 
 #[test]
-fn free_run_reproduces_the_simulation_bit_for_bit() {
+fn the_stepped_clock_reproduces_the_simulation_bit_for_bit() {
     let cfg = ActuatorConfig::paper_prototype();
     let map = TorqueMap::build(
         &cfg,
@@ -118,13 +154,13 @@ fn free_run_reproduces_the_simulation_bit_for_bit() {
         let sim = sim::run(&cfg, m, &sc).unwrap();
         let mut hw = simulated_backend(&cfg, m.map(|m| m.view()), &sc).unwrap();
         let mut seen = 0usize;
-        let log = run(&cfg, &sc, &mut hw, &free_run(), &never_stop(), &mut |row| {
+        let log = run(&cfg, &sc, &mut hw, &opts(&cfg), &never_stop(), &mut |row| {
             assert_eq!(row.tick as usize, seen, "observer sees every row in order");
             seen += 1;
             true
         })
         .unwrap();
-        let s = log.summary;
+        let s = &log.summary;
         assert_eq!(s.stop, StopReason::Completed, "{}", s.stop);
         assert_eq!((s.rows, s.executed, s.missed), (400, 400, 0));
         assert_eq!(seen, 400);
@@ -173,7 +209,7 @@ fn other_modes_reproduce_the_simulation() {
         }
         let sim = sim::run(&cfg, None, &sc).unwrap();
         let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
-        let log = run(&cfg, &sc, &mut hw, &free_run(), &never_stop(), &mut |_| {
+        let log = run(&cfg, &sc, &mut hw, &opts(&cfg), &never_stop(), &mut |_| {
             true
         })
         .unwrap();
@@ -182,44 +218,11 @@ fn other_modes_reproduce_the_simulation() {
     }
 }
 
-#[test]
-fn real_time_pacing_gives_the_same_bits_until_a_deadline_is_skipped() {
-    let cfg = ActuatorConfig::paper_prototype();
-    let sc = busy_scenario(&cfg, 0.3);
-    let sim = sim::run(&cfg, None, &sc).unwrap();
-    let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
-    let opts = RunOptions {
-        max_consecutive_overruns: 0,
-        ..RunOptions::default()
-    };
-    let log = run(&cfg, &sc, &mut hw, &opts, &never_stop(), &mut |_| true).unwrap();
-    let s = log.summary;
-    assert_eq!(s.stop, StopReason::Completed);
-    assert_eq!(s.rows, 300);
-    assert_eq!(s.rows, s.executed + s.missed, "{s:?}");
-    let missed = log.channel("missed").unwrap();
-    assert_eq!(missed.iter().filter(|&&m| m == 1.0).count(), s.missed);
-    let first_skip = missed.iter().position(|&m| m == 1.0).unwrap_or(300);
-    assert_same_bits(&sim, &log, |k| k < first_skip);
-    // Every executed row has its timing; every missed row has NaN data.
-    let period = log.channel("period").unwrap();
-    let q = log.channel("meas_q_l").unwrap();
-    for k in 0..300 {
-        if missed[k] == 1.0 {
-            assert!(q[k].is_nan() && period[k].is_nan());
-        } else {
-            assert!(q[k].is_finite());
-            assert!(log.channel("compute").unwrap()[k] >= 0.0);
-            assert!(log.channel("lateness").unwrap()[k] >= 0.0);
-        }
-    }
-    eprintln!("{}", vssea_core::realtime::runner::TimingReport::of(&log));
-}
-
 /// A simulated actuator with injected trouble.
 struct Troubled<'a> {
     hw: SimulatedHardware<'a>,
-    /// `sample()` sleeps this long at these ticks.
+    clock: ScriptedClock,
+    /// `sample()` takes this long at these ticks (on the scripted clock).
     slow: fn(u64) -> Option<Duration>,
     /// `sample()` fails from this tick.
     fail_at: Option<u64>,
@@ -231,6 +234,7 @@ impl<'a> Troubled<'a> {
     fn new(hw: SimulatedHardware<'a>) -> Self {
         Troubled {
             hw,
+            clock: ScriptedClock::default(),
             slow: |_| None,
             fail_at: None,
             stops: 0,
@@ -241,8 +245,9 @@ impl<'a> Troubled<'a> {
 
 impl Backend for Troubled<'_> {
     fn sample(&mut self, tick: u64) -> Result<Reading, BackendError> {
+        self.clock.spend(Duration::from_micros(50));
         if let Some(d) = (self.slow)(tick) {
-            std::thread::sleep(d);
+            self.clock.spend(d);
         }
         if self.fail_at.is_some_and(|f| tick >= f) {
             return Err(BackendError::Driver { code: 7 });
@@ -259,54 +264,94 @@ impl Backend for Troubled<'_> {
     }
 }
 
+/// Run `sc` against `be` on its scripted clock.
+fn run_scripted(
+    cfg: &ActuatorConfig,
+    sc: &sim::Scenario<'_>,
+    be: &mut Troubled<'_>,
+    opts: &RunOptions,
+) -> RunLog {
+    let mut clock = be.clock.clone();
+    run_scenario(cfg, sc, be, &mut clock, opts, &never_stop(), &mut |_| true).unwrap()
+}
+
 #[test]
 fn whole_lost_periods_are_skipped_counted_and_logged() {
+    // Every read takes 50 us; the read of tick 20 takes 3.55 ms: it ends at 23.55 ms, after
+    // deadlines 21, 22 and 23. Ticks 21 and 22 are skipped (their whole period passed), tick
+    // 23 runs 0.55 ms late, and nothing is caught up.
     let cfg = ActuatorConfig::paper_prototype();
     let sc = busy_scenario(&cfg, 0.1);
     let mut be = Troubled::new(simulated_backend(&cfg, None, &sc).unwrap());
-    // 3.5 ms inside tick 20: at least deadlines 21 and 22 pass while it runs.
     be.slow = |k| (k == 20).then_some(Duration::from_micros(3500));
     let opts = RunOptions {
         max_consecutive_overruns: 0,
-        ..RunOptions::default()
+        ..opts(&cfg)
     };
-    let log = run(&cfg, &sc, &mut be, &opts, &never_stop(), &mut |_| true).unwrap();
-    let s = log.summary;
+    let log = run_scripted(&cfg, &sc, &mut be, &opts);
+    let s = &log.summary;
     assert_eq!(s.stop, StopReason::Completed);
-    assert_eq!(s.rows, 100);
-    assert_eq!(s.rows, s.executed + s.missed);
-    assert!(s.missed >= 2, "{s:?}");
+    assert_eq!((s.rows, s.executed, s.missed, s.overruns), (100, 98, 2, 1));
     let row = |k| log.row(k).unwrap();
     assert_eq!(row(20).overrun, 1.0);
-    assert_eq!((row(21).missed, row(22).missed), (1.0, 1.0));
+    assert_eq!(
+        (row(21).missed, row(22).missed, row(23).missed),
+        (1.0, 1.0, 0.0)
+    );
     assert!(row(21).meas_q_l.is_nan() && row(21).i_m1_cmd.is_nan());
-    // Never caught up: the tick after the gap starts within its own period.
-    let next = (21..100).find(|&k| row(k).missed == 0.0).unwrap();
-    assert!(row(next).lateness < 1e-3, "{}", row(next).lateness);
+    assert!(
+        (row(23).lateness - 550e-6).abs() < 1e-12,
+        "{}",
+        row(23).lateness
+    );
+    assert!(
+        (row(23).period - 3.55e-3).abs() < 1e-12,
+        "{}",
+        row(23).period
+    );
+    assert_eq!(row(24).lateness, 0.0, "back on its deadlines");
+    assert_eq!(
+        (
+            row(20).overruns_in_row,
+            row(22).overruns_in_row,
+            row(23).overruns_in_row
+        ),
+        (1.0, 3.0, 0.0)
+    );
     assert_eq!(row(99).missed_total as usize, s.missed);
     assert_eq!(be.stops, 1);
 }
 
 #[test]
-fn consecutive_overruns_raise_a_fault_and_stop_safely() {
+fn consecutive_overruns_raise_a_fault_at_exactly_the_limit() {
+    // From tick 10 every read takes 1.55 ms: ticks 10, 11 overrun, 12 is skipped, 13 and 14
+    // overrun: five late ticks in a row, so the fault comes before tick 15 runs.
     let cfg = ActuatorConfig::paper_prototype();
     let sc = busy_scenario(&cfg, 0.2);
     let mut be = Troubled::new(simulated_backend(&cfg, None, &sc).unwrap());
     be.slow = |k| (k >= 10).then_some(Duration::from_micros(1500));
     let opts = RunOptions {
         max_consecutive_overruns: 5,
-        ..RunOptions::default()
+        ..opts(&cfg)
     };
-    let log = run(&cfg, &sc, &mut be, &opts, &never_stop(), &mut |_| true).unwrap();
-    let s = log.summary;
-    let Some(SafetyFault::Overruns { consecutive, limit }) = s.fault else {
-        panic!("{s:?}");
-    };
-    assert_eq!(limit, 5);
-    assert!(consecutive >= 5);
+    let log = run_scripted(&cfg, &sc, &mut be, &opts);
+    let s = &log.summary;
+    assert_eq!(
+        s.fault,
+        Some(SafetyFault::Overruns {
+            consecutive: 5,
+            limit: 5
+        })
+    );
     assert!(matches!(s.stop, StopReason::Fault(_)));
-    assert!(s.rows < 200 && s.rows == s.executed + s.missed, "{s:?}");
+    assert_eq!((s.rows, s.executed, s.missed, s.overruns), (15, 14, 1, 4));
+    assert_eq!(s.stop_tick, Some(15));
     assert!(be.stops >= 1 && !be.applied_after_stop);
+    let ev = s.faults.events();
+    assert_eq!(
+        ev.last().map(|e| (e.tick, e.name())),
+        Some((15, "overruns"))
+    );
 }
 
 #[test]
@@ -315,13 +360,10 @@ fn a_safety_fault_sends_zero_and_stops() {
     let sc = busy_scenario(&cfg, 0.4);
     let mut limits = SafetyLimits::from_config(&cfg, sc.dt).unwrap();
     limits.max_link_speed = 0.2;
-    let opts = RunOptions {
-        limits: Some(limits),
-        ..free_run()
-    };
+    let opts = RunOptions::new(limits);
     let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
     let log = run(&cfg, &sc, &mut hw, &opts, &never_stop(), &mut |_| true).unwrap();
-    let s = log.summary;
+    let s = &log.summary;
     let Some(f @ SafetyFault::LinkSpeed { value, limit }) = s.fault else {
         panic!("{s:?}");
     };
@@ -347,7 +389,7 @@ fn backend_error_stop_flag_observer_and_panic_all_stop_safely() {
 
     let mut be = fresh();
     be.fail_at = Some(30);
-    let log = run(&cfg, &sc, &mut be, &free_run(), &never_stop(), &mut |_| {
+    let log = run(&cfg, &sc, &mut be, &opts(&cfg), &never_stop(), &mut |_| {
         true
     })
     .unwrap();
@@ -361,7 +403,7 @@ fn backend_error_stop_flag_observer_and_panic_all_stop_safely() {
 
     let stop = never_stop();
     let mut be = fresh();
-    let log = run(&cfg, &sc, &mut be, &free_run(), &stop, &mut |row| {
+    let log = run(&cfg, &sc, &mut be, &opts(&cfg), &stop, &mut |row| {
         if row.tick == 49.0 {
             stop.store(true, Ordering::Relaxed);
         }
@@ -373,7 +415,7 @@ fn backend_error_stop_flag_observer_and_panic_all_stop_safely() {
     assert!(be.stops >= 1);
 
     let mut be = fresh();
-    let log = run(&cfg, &sc, &mut be, &free_run(), &never_stop(), &mut |row| {
+    let log = run(&cfg, &sc, &mut be, &opts(&cfg), &never_stop(), &mut |row| {
         row.tick < 9.0
     })
     .unwrap();
@@ -383,7 +425,7 @@ fn backend_error_stop_flag_observer_and_panic_all_stop_safely() {
 
     let mut be = fresh();
     let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        run(&cfg, &sc, &mut be, &free_run(), &never_stop(), &mut |row| {
+        run(&cfg, &sc, &mut be, &opts(&cfg), &never_stop(), &mut |row| {
             assert!(row.tick < 5.0, "observer bug");
             true
         })
@@ -399,11 +441,12 @@ fn setup_errors_name_the_problem() {
     let sc = busy_scenario(&cfg, 0.01);
     let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
     let mut out = vec![0.0; 5];
-    let e = vssea_core::realtime::runner::run_into(
-        &cfg,
-        &sc,
+    let mut ctl = sim::ScenarioController::new(&cfg, &sc).unwrap();
+    let e = vssea_core::realtime::manager::run_into(
+        &mut ctl,
         &mut hw,
-        &free_run(),
+        &mut SteppedClock::new(),
+        &opts(&cfg),
         &never_stop(),
         &mut |_| true,
         &mut out,
@@ -412,10 +455,7 @@ fn setup_errors_name_the_problem() {
     assert!(e.to_string().contains("5 values"), "{e}");
     let mut limits = SafetyLimits::from_config(&cfg, sc.dt).unwrap();
     limits.max_deflection = -1.0;
-    let opts = RunOptions {
-        limits: Some(limits),
-        ..free_run()
-    };
+    let opts = RunOptions::new(limits);
     let e = run(&cfg, &sc, &mut hw, &opts, &never_stop(), &mut |_| true).unwrap_err();
     assert!(e.to_string().contains("limits.max_deflection = -1"), "{e}");
     assert_eq!(channel_index("safety_fault"), Some(RUN_CHANNELS.len() - 3));
@@ -429,10 +469,15 @@ struct Spinning {
     dt: f64,
     /// Motor-2 counts that put the rollers at the soft end.
     m2: i64,
+    clock: ScriptedClock,
 }
 
 impl Backend for Spinning {
     fn sample(&mut self, tick: u64) -> Result<Reading, BackendError> {
+        if tick == 150 {
+            // A 4 ms stall: deadlines 151-153 pass.
+            self.clock.spend(Duration::from_millis(4));
+        }
         let per_rad = 40_000.0 / std::f64::consts::TAU; // link: 10000 ppr x4
         let link = (self.speed * tick as f64 * self.dt * per_rad).round() as i64;
         let frame = vssea_core::link::protocol::SensorFrame {
@@ -460,7 +505,7 @@ fn link_speed_after_skipped_deadlines_is_not_overestimated() {
     // The link turns at 5 rad/s, the limit is 8 rad/s. A 4 ms stall skips deadlines: the
     // reading after the gap is several periods of motion, and the speed estimate must divide
     // it by those periods (before: by one, reading ~2x the speed after the low-pass, a
-    // `link_speed_limit` fault). On a loaded machine more deadlines pass: more gaps, same end.
+    // `link_speed_limit` fault).
     let cfg = ActuatorConfig::paper_prototype();
     let mut sc = busy_scenario(&cfg, 0.3);
     sc.controller.motor2_mode = vssea_core::control::Motor2Mode::Off;
@@ -470,24 +515,28 @@ fn link_speed_after_skipped_deadlines_is_not_overestimated() {
         speed: 5.0,
         dt: sc.dt,
         m2: (cfg.rollers.max / cfg.eta() * 4000.0 / std::f64::consts::TAU).round() as i64,
+        clock: ScriptedClock::default(),
     };
     let mut limits = vssea_core::realtime::safety::SafetyLimits::from_config(&cfg, sc.dt).unwrap();
     limits.max_link_speed = 8.0;
     limits.max_deflection = 10.0; // the gear stays at 0 while the link turns
     let opts = RunOptions {
         max_consecutive_overruns: 0,
-        limits: Some(limits),
-        ..RunOptions::default()
+        ..RunOptions::new(limits)
     };
-    let log = run(&cfg, &sc, &mut be, &opts, &never_stop(), &mut |row| {
-        if row.tick as u64 == 150 {
-            std::thread::sleep(Duration::from_millis(4));
-        }
-        true
-    })
+    let mut clock = be.clock.clone();
+    let log = run_scenario(
+        &cfg,
+        &sc,
+        &mut be,
+        &mut clock,
+        &opts,
+        &never_stop(),
+        &mut |_| true,
+    )
     .unwrap();
-    let s = log.summary;
-    assert!(s.missed >= 3, "the stall skipped deadlines: {s:?}");
+    let s = &log.summary;
+    assert_eq!(s.missed, 3, "the stall skipped deadlines: {s:?}");
     assert_eq!(s.stop, StopReason::Completed, "{s:?}");
     // After the gap the estimate is the true speed (within the counts' quantization, 0.16
     // rad/s per tick before the low-pass; before the fix: 9-10 rad/s).
@@ -504,4 +553,54 @@ fn link_speed_after_skipped_deadlines_is_not_overestimated() {
         .filter(|x| x.is_finite())
         .fold(0.0f64, |a, &x| a.max(x));
     assert!(worst < 5.5, "largest est_w_l {worst}");
+}
+
+/// A backend that only says which clocks it runs under.
+struct Timed(vssea_core::plant::hardware::BackendTiming);
+
+impl Backend for Timed {
+    fn timing(&self) -> vssea_core::plant::hardware::BackendTiming {
+        self.0
+    }
+    fn sample(&mut self, _tick: u64) -> Result<Reading, BackendError> {
+        unreachable!("a mismatched clock is refused before anything is read")
+    }
+    fn apply(&mut self, _c: &Commands, _enable: bool) -> Result<(), BackendError> {
+        unreachable!()
+    }
+    fn safe_stop(&mut self) {}
+}
+
+#[test]
+fn a_backend_refuses_the_clock_it_cannot_run_on() {
+    use vssea_core::plant::hardware::BackendTiming;
+    use vssea_core::realtime::clock::WallClock;
+    let cfg = ActuatorConfig::paper_prototype();
+    let sc = busy_scenario(&cfg, 0.01);
+    let e = run(
+        &cfg,
+        &sc,
+        &mut Timed(BackendTiming::OwnClock),
+        &opts(&cfg),
+        &never_stop(),
+        &mut |_| true,
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("runs on the wall clock, the run was given the stepped clock"),
+        "{e}"
+    );
+    let mut wall = WallClock::new(Duration::from_micros(100));
+    let e = run_scenario(
+        &cfg,
+        &sc,
+        &mut Timed(BackendTiming::Stepped),
+        &mut wall,
+        &opts(&cfg),
+        &never_stop(),
+        &mut |_| true,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("runs on the stepped clock"), "{e}");
 }
