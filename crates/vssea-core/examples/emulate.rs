@@ -9,7 +9,10 @@
 //! 5000. Prints the bound address first, then the link and fault counters when it ends
 //! (`SECONDS` is also how a test makes the device "die" mid-run).
 //!
-//! Fault injection (`udp::LinkFaults`; probabilities per frame in [0, 1]), on the sensor
+//! `--clock stepped` runs it on the stepped link clock (virtual time, in lockstep with its
+//! host; the host must connect with the stepped clock too); default `wall`.
+//!
+//! Fault injection (`link::faults::LinkFaults`; probabilities per frame in [0, 1]), on the sensor
 //! frames the device sends (`--sensor-*`) or the datagrams it receives (`--command-*`):
 //! `--sensor-loss P`, `--sensor-corrupt-crc P`, `--sensor-duplicate P`, `--sensor-reorder P`,
 //! `--sensor-delay-us N`, `--sensor-seed N`, and the same with `--command-`. Example:
@@ -20,7 +23,9 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 use vssea_core::control::profile::Profile;
 use vssea_core::link::protocol::DEFAULT_WATCHDOG_US;
-use vssea_core::link::udp::{Emulator, EmulatorOptions, LinkFaults};
+use vssea_core::link::emulator::{Emulator, EmulatorOptions};
+use vssea_core::link::faults::LinkFaults;
+use vssea_core::link::LinkClock;
 use vssea_core::plant::dynamics::{Plant, PlantOptions, SpringModel, State};
 use vssea_core::plant::hardware::SimulatedHardware;
 use vssea_core::plant::sensors::{SensorModel, SensorOptions};
@@ -81,6 +86,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             set_fault(&mut opts.sensor_faults, kind, value)?;
         } else if let Some(kind) = name.strip_prefix("command-") {
             set_fault(&mut opts.command_faults, kind, value)?;
+        } else if name == "clock" {
+            opts.clock = match value.as_str() {
+                "wall" => LinkClock::Wall,
+                "stepped" => LinkClock::STEPPED,
+                v => return Err(format!("--clock {v:?}: expected wall or stepped").into()),
+            };
         } else if name == "encoder-offset" {
             let v: Vec<i64> = value
                 .split(',')
@@ -105,7 +116,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let hw =
         SimulatedHardware::new(plant, sensors, Profile::Constant(0.0)).with_encoder_offset(offset);
     let mut emu = Emulator::bind(hw, addr.as_str(), opts)?;
-    println!("vssea emulator on {}", emu.local_addr()?);
+    println!("vssea emulator on {} ({} clock)", emu.local_addr()?, opts.clock.name());
     let ticks = (seconds > 0.0).then(|| (seconds / dt).round() as u64);
     let ran = emu.run(ticks, &AtomicBool::new(false))?;
     let (out, inc) = emu.injected();

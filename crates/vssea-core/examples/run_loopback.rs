@@ -1,4 +1,4 @@
-//! The real-time runner against the emulated device over loopback UDP (the emulator in a
+//! The run manager on the wall clock against the emulated device over loopback UDP (the emulator in a
 //! thread of this process, or a device at `--addr`), or against the simulated actuator in
 //! process (`--in-process`), then the timing report: period, lateness, compute and I/O
 //! (p50 / p99 / p99.9 / max), overruns, missed deadlines and stale readings, and for the
@@ -22,9 +22,12 @@ use std::time::Duration;
 use vssea_core::control::profile::Profile;
 use vssea_core::control::Mode;
 use vssea_core::link::protocol::{Calibration, SensorDecoder};
-use vssea_core::link::udp::{Emulator, EmulatorOptions, UdpHardware};
+use vssea_core::link::emulator::{Emulator, EmulatorOptions};
+use vssea_core::link::host::UdpHardware;
+use vssea_core::link::LinkClock;
 use vssea_core::plant::dynamics::SpringModel;
-use vssea_core::realtime::runner::{self, simulated_backend, RunOptions, TimingReport};
+use vssea_core::realtime::clock::WallClock;
+use vssea_core::realtime::manager::{run_scenario, simulated_backend, RunOptions, TimingReport};
 use vssea_core::sim::{self, Scenario};
 use vssea_core::ActuatorConfig;
 
@@ -70,14 +73,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let tolerant = args.iter().any(|a| a == "--tolerant");
     let mut opts = RunOptions {
         realtime_priority: rt_priority,
-        ..RunOptions::default()
+        ..RunOptions::for_config(&cfg, sc.dt)?
     };
     if tolerant {
-        let mut limits = vssea_core::realtime::safety::SafetyLimits::from_config(&cfg, sc.dt)?;
-        limits.max_missed_reads = 50;
-        opts.limits = Some(limits);
+        opts.limits.max_missed_reads = 50;
         opts.max_consecutive_overruns = 0;
     }
+    let wall = || WallClock::new(Duration::from_micros(100));
     let watchdog_timeout_us = if tolerant {
         100_000
     } else {
@@ -87,15 +89,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let log = if in_process {
         let mut hw = simulated_backend(&cfg, None, &sc)?;
-        runner::run(&cfg, &sc, &mut hw, &opts, &stop, &mut |_| true)?
+        run_scenario(&cfg, &sc, &mut hw, &mut wall(), &opts, &stop, &mut |_| true)?
     } else {
         let cal = Calibration::from_config(&cfg)?;
         let dec = SensorDecoder::new(&cfg, &cal, sc.sensors.velocity_cutoff, sc.dt)?;
         let timeout = Duration::from_micros(500);
         match addr {
             Some(a) => {
-                let mut hw = UdpHardware::connect(a.as_str(), dec, timeout)?;
-                let log = runner::run(&cfg, &sc, &mut hw, &opts, &stop, &mut |_| true)?;
+                let mut hw = UdpHardware::connect(a.as_str(), dec, LinkClock::Wall, timeout)?;
+                let log = run_scenario(&cfg, &sc, &mut hw, &mut wall(), &opts, &stop, &mut |_| true)?;
                 println!("host link: {:?}", hw.stats());
                 log
             }
@@ -107,11 +109,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     ..EmulatorOptions::default()
                 };
                 let mut emu = Emulator::bind(device, "127.0.0.1:0", emu_opts)?;
-                let mut hw = UdpHardware::connect(emu.local_addr()?, dec, timeout)?;
+                let mut hw = UdpHardware::connect(emu.local_addr()?, dec, LinkClock::Wall, timeout)?;
                 let dev_stop = AtomicBool::new(false);
                 let (log, dev) = std::thread::scope(|s| {
                     let t = s.spawn(|| emu.run(None, &dev_stop).map(|_| emu.stats()));
-                    let log = runner::run(&cfg, &sc, &mut hw, &opts, &stop, &mut |_| true);
+                    let log = run_scenario(&cfg, &sc, &mut hw, &mut wall(), &opts, &stop, &mut |_| true);
                     dev_stop.store(true, std::sync::atomic::Ordering::Relaxed);
                     (log, t.join().expect("emulator thread"))
                 });
@@ -120,7 +122,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
     };
-    let s = log.summary;
+    let s = &log.summary;
     println!(
         "{} rows ({} executed + {} missed) in {:.3?}: {}",
         s.rows, s.executed, s.missed, s.elapsed, s.stop

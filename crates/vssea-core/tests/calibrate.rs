@@ -1,18 +1,22 @@
 //! Contract: the guided calibration finds the zero offsets of a device whose encoders counted
 //! from an arbitrary power-up position, homes the rollers against the plant's end stop, and
 //! says in plain words why it fails: link moving, watchdog tripped, driver not applying
-//! current, reversed motor, missing end stop, timeout. In process (virtual time) and once
-//! through the emulator over loopback.
+//! current, reversed motor, missing end stop, timeout, a watchdog tripped before or during it.
+//! Hosted by the run manager on the stepped clock: in process, and through the emulator over
+//! loopback on the stepped link (exact under any load).
 
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
-use vssea_core::control::calibrate::{calibrate, CalibrationError, EndStop, HomingOptions};
+use vssea_core::control::calibrate::{CalibrationError, EndStop, HomingOptions};
 use vssea_core::control::{Commands, Mode, Motor2Mode};
+use vssea_core::link::emulator::{Emulator, EmulatorOptions};
+use vssea_core::link::host::UdpHardware;
 use vssea_core::link::protocol::{Calibration, DeviceStatus, SensorDecoder};
-use vssea_core::link::udp::{Emulator, EmulatorOptions, UdpHardware};
+use vssea_core::link::LinkClock;
 use vssea_core::plant::dynamics::{SpringModel, State};
 use vssea_core::plant::hardware::{Backend, BackendError, Reading, SimulatedHardware};
-use vssea_core::realtime::runner::simulated_backend;
+use vssea_core::realtime::clock::SteppedClock;
+use vssea_core::realtime::manager::{run_calibration, simulated_backend, RunOptions};
 use vssea_core::sim::Scenario;
 use vssea_core::ActuatorConfig;
 
@@ -46,7 +50,18 @@ fn go<B: Backend + ?Sized>(
     ),
     CalibrationError,
 > {
-    calibrate(b, cfg, cal, opts, 1e-3, false, &AtomicBool::new(false))
+    run_calibration(
+        b,
+        cfg,
+        cal,
+        opts,
+        1e-3,
+        &mut SteppedClock::new(),
+        &RunOptions::for_config(cfg, 1e-3).unwrap(),
+        &AtomicBool::new(false),
+        &mut |_| true,
+    )
+    .outcome
 }
 
 /// The calibrated angles of the device's present counts against its true state.
@@ -201,13 +216,15 @@ fn each_failure_says_why() {
     );
     assert!(e.to_string().contains("no load"), "{e}");
 
-    // A tripped watchdog, and a device fault.
+    // A watchdog tripped before the calibration began (the first reading says so), and a
+    // device fault.
     let mut b = broken(device(&cfg, 0.05, 0.0, 0.0));
     b.status = DeviceStatus::WATCHDOG_TRIPPED;
-    assert_eq!(
-        go(&mut b, &cfg, &nominal(&cfg), &opts).unwrap_err(),
-        CalibrationError::WatchdogTripped
-    );
+    let e = go(&mut b, &cfg, &nominal(&cfg), &opts).unwrap_err();
+    assert_eq!(e.name(), "watchdog_tripped");
+    assert!(matches!(e, CalibrationError::Safety { tick: 0, .. }), "{e:?}");
+    assert!(e.to_string().contains("already tripped before the calibration began"), "{e}");
+    assert!(e.to_string().contains("vssea device reset"), "{e}");
     let mut b = broken(device(&cfg, 0.05, 0.0, 0.0));
     b.status = DeviceStatus::ESTOP;
     assert_eq!(
@@ -245,45 +262,105 @@ fn each_failure_says_why() {
     assert!(e.to_string().contains("homing.current = 50"), "{e}");
 }
 
-#[test]
-fn calibrates_through_the_emulator_over_loopback() {
-    let cfg = ActuatorConfig::paper_prototype();
-    let hw = device(&cfg, 0.06, 0.1, 0.1);
-    let opts = EmulatorOptions {
-        watchdog_timeout_us: 50_000,
-        ..EmulatorOptions::default()
+/// The host's stepped link to `addr`.
+fn stepped_host(cfg: &ActuatorConfig, addr: std::net::SocketAddr) -> UdpHardware {
+    let dec = SensorDecoder::new(cfg, &nominal(cfg), 50.0, 1e-3).unwrap();
+    let clock = LinkClock::Stepped {
+        peer_timeout: Duration::from_secs(20),
     };
-    let mut emu = Emulator::bind(hw, "127.0.0.1:0", opts).unwrap();
-    let addr = emu.local_addr().unwrap();
-    let cal0 = nominal(&cfg);
-    let dec = SensorDecoder::new(&cfg, &cal0, 50.0, 1e-3).unwrap();
-    let mut host = UdpHardware::connect(addr, dec, Duration::from_micros(500)).unwrap();
+    UdpHardware::connect(addr, dec, clock, Duration::from_micros(500)).unwrap()
+}
+
+/// Run `emu` in a thread until `body` is done.
+fn with<T>(mut emu: Emulator<SimulatedHardware<'static>>, body: impl FnOnce() -> T) -> (T, Emulator<SimulatedHardware<'static>>) {
     let stop = AtomicBool::new(false);
-    let (result, emu) = std::thread::scope(|s| {
+    std::thread::scope(|s| {
         let dev = s.spawn(|| {
-            emu.run(Some(3000), &stop).unwrap();
+            emu.run(None, &stop).unwrap();
             emu
         });
-        let r = calibrate(
-            &mut host,
-            &cfg,
-            &cal0,
-            &HomingOptions::default(),
-            1e-3,
-            true,
-            &AtomicBool::new(false),
-        );
+        let r = body();
         stop.store(true, std::sync::atomic::Ordering::Relaxed);
         (r, dev.join().unwrap())
-    });
+    })
+}
+
+#[test]
+fn calibrates_through_the_emulator_over_loopback() {
+    // The same procedure over sockets as in process: the same ticks, the same zeros.
+    let cfg = ActuatorConfig::paper_prototype();
+    let opts = EmulatorOptions {
+        clock: LinkClock::STEPPED,
+        ..EmulatorOptions::default()
+    };
+    let emu = Emulator::bind(device(&cfg, 0.06, 0.1, 0.1), "127.0.0.1:0", opts).unwrap();
+    let addr = emu.local_addr().unwrap();
+    let mut host = stepped_host(&cfg, addr);
+    let (result, emu) = with(emu, || go(&mut host, &cfg, &nominal(&cfg), &HomingOptions::default()));
     let (cal, rep) = result.unwrap();
-    eprintln!("{rep:?}");
+    let (in_cal, in_rep) = go(
+        &mut device(&cfg, 0.06, 0.1, 0.1).with_wire_precision(true),
+        &cfg,
+        &nominal(&cfg),
+        &HomingOptions::default(),
+    )
+    .unwrap();
+    assert_eq!((cal, rep), (in_cal, in_rep), "over the wire as in process");
     let truth = *emu.hardware().plant().state();
     let x_true = cfg.eta() * truth.q_m2;
     assert!((x_true - cfg.rollers.max).abs() < 1e-4);
-    // The zero the host found reads the device's true roller position.
-    let counts2 = (truth.q_m2 * 4000.0 / std::f64::consts::TAU).floor() as i64 + OFFSET[2];
-    let x = cfg.eta() * cal.angles([0, 0, counts2])[2];
-    assert!((x - x_true).abs() < 1e-5, "{x} vs {x_true}");
-    assert_eq!(emu.applied(), Commands::default(), "left at zero current");
+    assert_eq!(host.stop_confirmed(), Some(true));
+}
+
+#[test]
+fn a_watchdog_trip_during_the_calibration_says_so() {
+    // The commands stop reaching the device (every one lost from the 200th frame on): its
+    // watchdog trips mid-procedure, and the calibration says when.
+    let cfg = ActuatorConfig::paper_prototype();
+    let opts = EmulatorOptions {
+        clock: LinkClock::STEPPED,
+        ..EmulatorOptions::default()
+    };
+    let emu = Emulator::bind(device(&cfg, 0.06, 0.0, 0.0), "127.0.0.1:0", opts).unwrap();
+    let addr = emu.local_addr().unwrap();
+    struct Mute {
+        hw: UdpHardware,
+        from: u64,
+        tick: u64,
+    }
+    impl Backend for Mute {
+        fn timing(&self) -> vssea_core::plant::hardware::BackendTiming {
+            self.hw.timing()
+        }
+        fn prepare(&mut self) -> Result<(), BackendError> {
+            self.hw.prepare()
+        }
+        fn sample(&mut self, tick: u64) -> Result<Reading, BackendError> {
+            self.tick = tick;
+            self.hw.sample(tick)
+        }
+        fn apply(&mut self, c: &Commands, enable: bool) -> Result<(), BackendError> {
+            if self.tick >= self.from {
+                return Ok(()); // lost on the way
+            }
+            self.hw.apply(c, enable)
+        }
+        fn safe_stop(&mut self) {
+            self.hw.safe_stop()
+        }
+    }
+    let mut host = Mute {
+        hw: stepped_host(&cfg, addr),
+        from: 200,
+        tick: 0,
+    };
+    let (result, emu) = with(emu, || go(&mut host, &cfg, &nominal(&cfg), &HomingOptions::default()));
+    let e = result.unwrap_err();
+    assert_eq!(e.name(), "watchdog_tripped");
+    let trip = emu.watchdog_trip().unwrap();
+    // The last command answered sample 199; the trip zeroed period 204; the host reads it in
+    // the sample of period 205 (its tick 205).
+    assert_eq!((trip.last_command_period, trip.trip_period), (Some(199), 204));
+    assert_eq!(e, CalibrationError::Safety { fault: vssea_core::realtime::safety::SafetyFault::WatchdogTripped, tick: 205 });
+    assert!(e.to_string().contains("tripped during the calibration, at tick 205"), "{e}");
 }

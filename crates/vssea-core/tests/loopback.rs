@@ -144,8 +144,8 @@ fn a_sensor_delay_of_two_periods_makes_every_reading_two_periods_old() {
     // Ticks 0 and 1 have nothing yet; from tick 2 on, tick k reads sample k - 2.
     assert_eq!(s.stale_reads, 2);
     let st = o.log.channel("sample_tick").unwrap();
-    for k in 2..s.rows {
-        assert_eq!(st[k], (k - 2) as f64, "tick {k}");
+    for (k, &got) in st.iter().enumerate().skip(2) {
+        assert_eq!(got, (k - 2) as f64, "tick {k}");
     }
 }
 

@@ -1,7 +1,7 @@
-//! Contract: the runner's loop, the safety monitor and the calibration state machine allocate
-//! nothing. A counting global allocator watches this thread through a whole `run_into`
-//! (set-up included) against the simulated actuator, in free run and in real time, and through
-//! a whole calibration.
+//! Contract: the run manager's loop, the safety monitor and the calibration state machine
+//! allocate nothing. A counting global allocator watches this thread through a whole
+//! `run_into` (set-up included) against the simulated actuator, on the stepped clock and on
+//! the wall clock, and through a whole calibration hosted by the manager.
 
 // A global allocator can only be written with `unsafe`; it forwards to `System`.
 #![allow(unsafe_code)]
@@ -14,9 +14,10 @@ use vssea_core::control::{Mode, Motor2Mode};
 use vssea_core::link::protocol::Calibration;
 use vssea_core::plant::dynamics::SpringModel;
 use vssea_core::plant::hardware::Backend;
-use vssea_core::realtime::runner::{
-    run_into, simulated_backend, Pacing, RunOptions, StopReason, RUN_CHANNELS,
-};
+use vssea_core::realtime::clock::{Clock, SteppedClock, WallClock};
+use vssea_core::realtime::log::RUN_CHANNELS;
+use vssea_core::realtime::manager::{run_into, simulated_backend, RunOptions, StopReason};
+use vssea_core::sim::ScenarioController;
 use vssea_core::sim::Scenario;
 use vssea_core::ActuatorConfig;
 
@@ -36,19 +37,24 @@ fn the_runner_allocates_nothing() {
         after: 0.1,
     };
     let mut out = vec![0.0; RUN_CHANNELS.len() * sc.ticks()];
-    for pacing in [Pacing::FreeRun, Pacing::RealTime] {
+    let clocks: [Box<dyn Clock>; 2] = [
+        Box::new(SteppedClock::new()),
+        Box::new(WallClock::new(std::time::Duration::from_micros(100))),
+    ];
+    for mut clock in clocks {
         let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
         let opts = RunOptions {
-            pacing,
             max_consecutive_overruns: 0,
-            ..RunOptions::default()
+            ..RunOptions::for_config(&cfg, sc.dt).unwrap()
         };
         let mut rows = 0usize;
+        let virtual_time = clock.is_virtual();
         let (summary, allocations) = watched(|| {
+            let mut ctl = ScenarioController::new(&cfg, &sc).unwrap();
             run_into(
-                &cfg,
-                &sc,
+                &mut ctl,
                 &mut hw,
+                clock.as_mut(),
                 &opts,
                 &AtomicBool::new(false),
                 &mut |_| {
@@ -61,7 +67,7 @@ fn the_runner_allocates_nothing() {
         });
         assert_eq!(summary.stop, StopReason::Completed);
         assert_eq!(rows, 200);
-        assert_eq!(allocations, 0, "{pacing:?}");
+        assert_eq!(allocations, 0, "virtual time: {virtual_time}");
     }
 }
 
@@ -87,5 +93,25 @@ fn calibration_allocates_nothing() {
         false
     });
     assert!(done);
+    assert_eq!(allocations, 0);
+    // The same calibration hosted by the manager, into a buffer allocated beforehand.
+    let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
+    let mut c = Calibrator::new(&cfg, &nominal, &HomingOptions::default(), 1e-3).unwrap();
+    let mut out = vec![0.0; RUN_CHANNELS.len() * c.max_ticks() as usize];
+    let opts = RunOptions::for_config(&cfg, 1e-3).unwrap();
+    let (summary, allocations) = watched(|| {
+        run_into(
+            &mut c,
+            &mut hw,
+            &mut SteppedClock::new(),
+            &opts,
+            &AtomicBool::new(false),
+            &mut |_| true,
+            &mut out,
+        )
+        .unwrap()
+    });
+    assert_eq!(summary.stop, StopReason::Done, "{}", summary.stop);
+    assert!(c.outcome().unwrap().is_ok());
     assert_eq!(allocations, 0);
 }

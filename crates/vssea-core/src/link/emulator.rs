@@ -841,7 +841,7 @@ mod tests {
         let cfg = ActuatorConfig::paper_prototype();
         let mut sc = Scenario::new(&cfg, Mode::GearPosition, 1.0);
         sc.plant.spring = SpringModel::SmallDeflection;
-        let hw = crate::realtime::runner::simulated_backend(&cfg, None, &sc).unwrap();
+        let hw = crate::realtime::manager::simulated_backend(&cfg, None, &sc).unwrap();
         let opts = EmulatorOptions {
             watchdog_timeout_us: watchdog_us,
             ..EmulatorOptions::default()

@@ -390,6 +390,7 @@ impl Percentiles {
 mod tests {
     use super::*;
     use crate::fault::Faults;
+    use std::string::ToString;
 
     #[test]
     fn channel_names_are_unique_and_rows_round_trip() {
