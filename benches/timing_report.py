@@ -84,12 +84,12 @@ def _emulator(rt_priority: int | None):
         stdout=subprocess.PIPE,
         text=True,
     )
-    return p, p.stdout.readline().removeprefix("vssea emulator on ").strip()
+    return p, p.stdout.readline().removeprefix("vssea emulator on ").split()[0]
 
 
 def _run(path: str, seconds: float, rt_priority: int | None = None) -> dict:
     sim = vssea.Simulator(spring=SPRING)
-    opts = {"spring": SPRING, "limits": LIMITS, "max_consecutive_overruns": 0, "realtime_priority": rt_priority}
+    opts = {"spring": SPRING, "limits": LIMITS, "max_consecutive_overruns": 0, "realtime_priority": rt_priority, "raise_on_fault": False}
     emu = None
     extra = {}
     try:
@@ -100,7 +100,7 @@ def _run(path: str, seconds: float, rt_priority: int | None = None) -> dict:
         elif path in ("udp", "py-udp"):
             emu, addr = _emulator(rt_priority)
             if path == "udp":
-                dev = D.connect(addr, limits=LIMITS, max_consecutive_overruns=0, realtime_priority=rt_priority)
+                dev = D.connect(addr, limits=LIMITS, max_consecutive_overruns=0, realtime_priority=rt_priority, raise_on_fault=False)
             else:
                 drv = LinkDriver(addr)
                 dev = D.Device(drv, **opts)

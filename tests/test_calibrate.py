@@ -10,10 +10,9 @@ plain-words reason (no motion, reversed encoder, missing stop, moving link, devi
 enabled, watchdog latched, device fault, timeout, driver exception, a dead device's missing
 readings), and bad settings name the field."""
 
-import json
 import math
 import signal
-import threading
+import time
 
 import numpy as np
 import pytest
@@ -33,7 +32,7 @@ def sim():
 
 def _dev(backend="sim", **kw):
     kw.setdefault("spring", SPRING)
-    kw.setdefault("real_time", False)
+    kw.setdefault("clock", "stepped")
     return D.Device(backend, **kw)
 
 
@@ -122,7 +121,7 @@ def test_each_failure_says_why(sim):
         "motor-2 encoder did not move in either direction",
         "is the driver enabled?",
     )
-    rpc = json.loads(vssea._core.default_calibration(sim.config))["rad_per_count"]
+    rpc = vssea._core.default_calibration(sim.config)["rad_per_count"]
     rpc[2] = -rpc[2]
     _fails(_dev(Driver(sim), calibration={"rad_per_count": rpc}), "wrong_direction", "reversed", "calibration.rad_per_count[2]")
     no_stop = _world(sim, initial={"roller": 0.05}, plant={"roller_stop_stiffness": 0.0, "roller_stop_damping": 0.0})
@@ -137,11 +136,13 @@ def test_each_failure_says_why(sim):
 
 
 def test_a_dead_device_is_no_readings():
-    """The device stops answering mid-calibration: stale readings -> no_readings (UDP, in-process emulator)."""
+    """The device dies mid-calibration (after 1500 periods; homing takes ~2300): the host waits
+    0.5 s for it, then its readings are stale -> link lost, at an exact tick (UDP, the in-process
+    emulator, both on the stepped clock)."""
     sim = vssea.Simulator(spring=SPRING)
-    with D.Emulator(simulator=sim, watchdog_ms=50.0, seconds=1.5) as emu:  # homing takes ~2.3 s
-        dev = D.connect(emu.address, spring=SPRING, homing={"toward": "min", "current": 0.2})
-        _fails(dev, "no_readings", "no fresh reading for 20 ticks", "are the encoders powered")
+    with D.Emulator(simulator=sim, seconds=1.5, clock="stepped") as emu:
+        dev = D.connect(emu.address, spring=SPRING, clock="stepped", peer_timeout=0.5, homing={"toward": "min", "current": 0.2})
+        _fails(dev, "no_readings", "at tick 1504", "no fresh reading for 5 consecutive ticks", "are the encoders powered")
 
 
 def test_bad_settings_name_the_field():
@@ -149,23 +150,30 @@ def test_bad_settings_name_the_field():
         _dev().calibrate(homing={"current": 50.0}, out=None)
     with pytest.raises(vssea.ScenarioError, match="homing.speed: unknown field"):
         _dev().calibrate(homing={"speed": 1.0}, out=None)
-    with pytest.raises(vssea.ScenarioError, match="homing.toward = 'up'"):
+    with pytest.raises(vssea.ScenarioError, match='homing.toward: "up" is not accepted: unknown variant'):
         _dev().calibrate(homing={"toward": "up"}, out=None)
     with pytest.raises(vssea.ScenarioError, match="only for the 'sim' backend"):
         _dev(Driver(vssea.Simulator(spring=SPRING))).calibrate(encoder_offset=OFFSET, out=None)
     assert D.default_homing()["current"] == 0.5
 
 
+class CtrlC(Driver):
+    """Presses Ctrl-C at tick 300 (homing is under way) and then lets the run go on slowly (1 ms
+    a read) until the main thread has noticed: the stop is provably mid-procedure."""
+
+    def read(self, counts, currents):
+        if self.k == 300:
+            signal.raise_signal(signal.SIGINT)
+        if self.k >= 300:
+            time.sleep(1e-3)
+        return super().read(counts, currents)
+
+
 def test_ctrl_c_stops_the_calibration_safely():
-    drv = Driver(vssea.Simulator(spring=SPRING))
-    dev = D.Device(drv, spring=SPRING, homing={"toward": "min", "current": 0.2})  # real time: seconds of travel
-    timer = threading.Timer(0.3, signal.raise_signal, (signal.SIGINT,))
-    timer.start()
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            dev.calibrate(out=None)
-    finally:
-        timer.cancel()
+    drv = CtrlC(vssea.Simulator(spring=SPRING))
+    dev = _dev(drv, homing={"toward": "min", "current": 0.2})  # seconds of travel
+    with pytest.raises(KeyboardInterrupt):
+        dev.calibrate(out=None)
     currents, enable = drv.writes[-1]
     assert not enable and np.all(currents == 0.0), "the safe stop's zero-current, disabled write came last"
     assert any(c[1] != 0 for c, _ in drv.writes), "it was homing when interrupted"

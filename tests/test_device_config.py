@@ -10,7 +10,6 @@ import json
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 from test_emulator import EmulatorProcess
 
@@ -22,7 +21,7 @@ OFFSET = (1000, -2000, 300_000)
 
 def _full(tmp_path):
     cfg = vssea.ActuatorConfig.paper_prototype()
-    cal = json.loads(vssea._core.default_calibration(cfg))
+    cal = vssea._core.default_calibration(cfg)
     cal["zero_counts"] = [12, -34, 5_678_901]
     return D.DeviceConfig(
         "127.0.0.1:5005",
@@ -106,7 +105,7 @@ def test_connect_takes_a_device_config(tmp_path):
     with pytest.raises(D.DeviceConfigError, match="differs from the device configuration's"):
         D.connect(device_config=dc, config=other)
     # The dict form still works.
-    d = D.connect("127.0.0.1:6003", device_config={"link": {"timeout_ms": 0.5}, "limits": {"max_link_speed": 3.0}})
+    d = D.connect("127.0.0.1:6003", device_config={"link": {"read_timeout_us": 500}, "limits": {"max_link_speed": 3.0}})
     assert d.backend.timeout == pytest.approx(5e-4) and d.limits == {"max_link_speed": 3.0}
 
 
@@ -114,7 +113,7 @@ def test_save_the_calibration_into_the_file(tmp_path):
     sim = vssea.Simulator(spring="sdm")
     dc = D.DeviceConfig("127.0.0.1:5005", actuator=sim.config)
     dc.to_toml(tmp_path / "device.toml")
-    dev = D.Device("sim", spring="sdm", real_time=False, device_config=tmp_path / "device.toml")
+    dev = D.Device("sim", spring="sdm", clock="stepped", device_config=tmp_path / "device.toml")
     res = dev.calibrate(encoder_offset=OFFSET, save=True, out=None)
     assert res.saved == str(tmp_path / "device.toml")
     back = D.DeviceConfig.from_toml(tmp_path / "device.toml")
@@ -129,9 +128,9 @@ def _cli(*args):
 def test_cli_calibrates_into_the_file_and_runs_from_it(tmp_path):
     path = tmp_path / "device.toml"
     offset = ",".join(map(str, OFFSET))
-    with EmulatorProcess("--spring", "sdm", "--watchdog-ms", "50", "--encoder-offset", offset, "--rt-priority", "50") as emu:
+    with EmulatorProcess("--spring", "sdm", "--encoder-offset", offset, "--clock", "stepped") as emu:
         D.DeviceConfig(emu.address, actuator=vssea.ActuatorConfig.paper_prototype()).to_toml(path)
-        r = _cli("calibrate", "--device-config", str(path), "--save")
+        r = _cli("calibrate", "--device-config", str(path), "--save", "--clock", "stepped")
         assert r.returncode == 0, r.stderr
         assert [ln.split(":")[0] for ln in r.stdout.splitlines() if ln.startswith("step")] == [f"step {i}/4" for i in range(1, 5)]
         zero = D.DeviceConfig.from_toml(path).calibration["zero_counts"]
@@ -140,23 +139,16 @@ def test_cli_calibrates_into_the_file_and_runs_from_it(tmp_path):
         r = _cli(
             "run", "fig13", "--variant", "fast", "--set", "hold=0.1", "--set", "start=0.1", "--set", "frequency=2.0",
             "--device", emu.address, "--device-config", str(path), "--out", str(tmp_path), "--quiet",
-            "--rt-priority", "40",
+            "--clock", "stepped",
         )  # fmt: skip
         emu.stop()
-    run = vssea.Run.load(tmp_path / "fig13_fast_device")
+    assert r.returncode == 0, r.stdout + r.stderr
+    (saved,) = (tmp_path / "runs").glob("fig13_fast_device-*.json")
+    run = vssea.Run.load(saved)
     assert run.experiment == "fig13" and run.variant == "fast"
-    # The run completes (exit 0), or, when the machine stalls the loop for longer than the default
-    # limits allow (10 overrun ticks in a row, 5 stale readings), stops safely on that fault
-    # (exit 1): the machine's timing, not the calibration under test. Either way it is logged.
-    dev = run.params["device"]
-    if r.returncode == 1:
-        assert dev["stop"] == "fault" and dev["fault"] in ("overruns", "link_lost"), (dev, r.stdout, r.stderr)
-    else:
-        assert r.returncode == 0 and dev["stop"] == "completed", r.stdout + r.stderr
-    # The first reading the run took (a skipped first deadline is a NaN row: the machine's, logged).
-    k = int(np.flatnonzero((run["missed"] == 0) & (run["fresh"] == 1))[0])
+    assert run.params["device"]["stop"] == "completed"
     x_max = vssea.ActuatorConfig.paper_prototype()["rollers.max"]
-    assert abs(run["meas_q_l"][k]) < 1e-3 and abs(run["meas_x_r"][k] - x_max) < 1e-3, (k, run["meas_q_l"][k], run["meas_x_r"][k])
+    assert abs(run["meas_q_l"][0]) < 1e-3 and abs(run["meas_x_r"][0] - x_max) < 1e-3, (run["meas_q_l"][0], run["meas_x_r"][0])
     # A missing file is one line naming it.
     bad = _cli("calibrate", "--device-config", str(tmp_path / "missing.toml"))
     assert bad.returncode == 2 and "missing.toml" in bad.stderr and "Traceback" not in bad.stderr

@@ -1,11 +1,11 @@
 """`vssea emulate` as a user runs it: a second process on a free loopback port, talked to with the
-pure-Python protocol client. Checks states and counters, never timing numbers (the machine is
-shared): the watchdog is checked on the device's own clock (frame timestamps)."""
+pure-Python protocol client. The watchdog and the session are checked on the stepped link clock
+(virtual time: the device runs a period when the client asks for it), so the trip comes at an
+exact period under any load; the options and the counters on the wall clock assert no timing."""
 
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -32,7 +32,7 @@ class EmulatorProcess:
         if not line.startswith("vssea emulator on "):
             self.proc.kill()
             raise AssertionError(f"no address line: {line!r} {self.proc.stderr.read()}")
-        self.address = line.removeprefix("vssea emulator on ").strip()
+        self.address = line.removeprefix("vssea emulator on ").split()[0]
 
     def stop(self, sig=signal.SIGTERM, timeout=30):
         self.proc.send_signal(sig)
@@ -81,41 +81,42 @@ def test_rt_priority_is_applied_or_refused_and_said():
     assert "200 periods" in last and ("scheduling: SCHED_FIFO priority 30" in last or "refused" in last), last
 
 
-def test_watchdog_zeroes_within_timeout_latches_and_resets():
-    with EmulatorProcess("--spring", "sdm", "--watchdog-ms", str(WATCHDOG_MS)) as emu, P.Link(emu.address) as link:
-        s = link.query()
-        assert s is not None and s.status_names == ()
-        link.command((0.5, 0.0), enable=True)
-        frames = []
-        deadline = time.monotonic() + 1.0
-        while time.monotonic() < deadline:  # the host is silent from here on
-            f = link.receive(0.2)
-            if f is not None:
-                frames.append(f)
-        answered = [f for f in frames if f.command_seq == link.seq - 1 and "enabled" in f.status_names]
-        assert answered, "the enabling command was applied"
-        t0 = answered[0].timestamp_us
-        late = [f for f in frames if f.timestamp_us > t0 + WATCHDOG_MS * 1e3 + 3e3]
-        assert late, "frames kept coming after the timeout"
-        # Device clock: from one timeout (+ the period in flight) after the last command, zero current, latched.
-        assert all(f.status_names == ("watchdog_tripped",) and f.currents == (0.0, 0.0) for f in late)
+def test_watchdog_trips_at_its_timeout_in_periods_latches_and_resets():
+    with (
+        EmulatorProcess("--spring", "sdm", "--watchdog-ms", str(WATCHDOG_MS), "--clock", "stepped") as emu,
+        P.Link(emu.address) as link,
+    ):
+        link.command((0.0, 0.0), enable=False)  # announce: a disabling zero-current command
+        s = link.step()  # period 0
+        assert s is not None and s.status_names == () and s.command_seq == 1
+        link.command((0.5, 0.0), enable=True)  # answers sample 0, taken at the start of period 0
+        frames = [link.step() for _ in range(10)]  # periods 1-10: the host says nothing more
+        names = [f.status_names for f in frames]
+        # 5 ms after the command is the window of period 5: periods 1-5 sample enabled, 6 on tripped.
+        assert names == [("enabled",)] * 5 + [("watchdog_tripped",)] * 5, names
+        assert all(f.command_seq == 2 for f in frames)
         # Latched: an enabling command is not applied while tripped.
         link.command((0.5, 0.0), enable=True)
-        time.sleep(0.02)
-        s = link.drain()
-        assert s.status_names == ("watchdog_tripped",) and s.currents == (0.0, 0.0)
+        assert link.step().status_names == ("watchdog_tripped",)
         link.reset_watchdog()
-        s = link.query()
-        assert s.status_names == ()
+        assert link.step().status_names == ()
+        link.command((0.5, 0.0), enable=True)
+        assert link.step().status_names == ("enabled",)
+        link.command((0.0, 0.0), enable=False)
+        assert link.step().status_names == ()
+        link.release()
         code, out, err = emu.stop()
     assert code == 0, err
-    assert "watchdog not tripped" in out.splitlines()[-1]  # the reset cleared it
+    last = out.splitlines()[-1]
+    assert "watchdog not tripped" in last, last  # the reset cleared it
+    assert "14 periods" in last and "sessions 1" in last, last
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signals_stop_cleanly_with_counters(sig):
-    with EmulatorProcess("--spring", "sdm") as emu, P.Link(emu.address) as link:
-        assert link.query() is not None
+    with EmulatorProcess("--spring", "sdm", "--clock", "stepped") as emu, P.Link(emu.address) as link:
+        link.command()
+        assert link.step() is not None
         code, out, err = emu.stop(sig)
     assert code == 0 and "Traceback" not in err, err
     last = out.strip().splitlines()[-1]

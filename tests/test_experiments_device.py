@@ -33,7 +33,7 @@ def _round_trip(run, path):
 
 
 def test_named_experiment_on_the_sim_device_is_the_simulation(tmp_path):
-    dev = D.Device("sim", spring=SPRING, real_time=False)
+    dev = D.Device("sim", spring=SPRING, clock="stepped")
     run = E.run("fig13", variant="fast", simulator=dev, spring=SPRING, **SHORT)
     sim = E.run("fig13", variant="fast", spring=SPRING, **SHORT)
     assert run.source == "device:sim" and (run.experiment, run.mode, run.variant) == ("fig13", None, "fast")
@@ -48,13 +48,9 @@ def test_named_experiment_on_the_sim_device_is_the_simulation(tmp_path):
 
 
 def test_named_experiment_on_the_emulator(tmp_path):
-    # Default limits, but a loaded 2-core machine stalls either process for 5 ms now and then:
-    # a 50 ms device watchdog and as many stale readings allowed on the host (50 at 1 kHz), and
-    # a run of overran or skipped ticks (the scheduler's, not the loop's; a CI run stopped on it
-    # after 147 ticks) is not the `overruns` fault here: the overrun policy is tested in
-    # crates/vssea-core/tests/runner.rs, this test is about the experiment layer on a device.
-    with EmulatorProcess("--spring", SPRING, "--watchdog-ms", "50") as emu:
-        dev = D.connect(emu.address, limits={"max_missed_reads": 50}, max_consecutive_overruns=0)
+    # Both on the stepped link clock: the same run under any load, with the default limits.
+    with EmulatorProcess("--spring", SPRING, "--clock", "stepped") as emu:
+        dev = D.connect(emu.address, clock="stepped")
         run = E.run("fig13", variant="fast", simulator=dev, **SHORT)
         emu.stop()
     dev_meta = run.params["device"]

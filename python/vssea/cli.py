@@ -149,8 +149,9 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
                 flush=True,
             )
 
-    options = {"log_dir": args.out, "telemetry": None if args.quiet else progress, "realtime_priority": args.rt_priority}
-    dev = _device(args, cfg, **options)
+    runs = os.path.join(args.out, "runs")
+    options = {"log_dir": runs, "telemetry": None if args.quiet else progress, "realtime_priority": args.rt_priority}
+    dev = _device(args, cfg, raise_on_fault=False, **options)
     kwargs = E.run_kwargs(dev, exp, params)
 
     def term(signum, frame):
@@ -164,8 +165,8 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
-    os.makedirs(args.out, exist_ok=True)
-    base = os.path.join(args.out, exp.label(mode, variant).replace("/", "_") + "_device")
+    # Under runs/, never over an earlier run's log.
+    base = D._result.unique_base(runs, exp.label(mode, variant).replace("/", "_") + "_device")
     run = r.to_run(dev.config, experiment=exp.name, mode=mode, variant=variant, params=params)
     data, side = run.save(base)
     print(f"{r!r}\n- stop: {r.summary['stop_reason']}\n- data: {data}\n- metadata: {side}")
@@ -181,22 +182,24 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
 
 
 def _device(args: argparse.Namespace, cfg, **options):
-    """The device of ``--device ADDR|sim`` and ``--device-config FILE`` (``--timeout-ms`` overrides its read timeout)."""
+    """The device of ``--device ADDR|sim`` and ``--device-config FILE`` on ``--clock`` (``--read-timeout-us``
+    overrides the file's read timeout)."""
     from . import device as D
 
+    options.update(clock=args.clock, peer_timeout=args.peer_timeout)
     if args.device_config:
         dc = D.DeviceConfig.from_toml(args.device_config)
-        if args.timeout_ms is not None:
+        if args.read_timeout_us is not None:
             link = dc.link
-            link["read_timeout_us"] = max(1, round(args.timeout_ms * 1e3))
+            link["read_timeout_us"] = max(1, round(args.read_timeout_us))
             dc.link = link
         if args.device == "sim":
             return D.Device("sim", cfg, device_config=dc, **options)
         return D.connect(args.device, cfg, dc, **options)
     if args.device == "sim":
         return D.Device("sim", cfg, **options)
-    timeout_ms = 0.8 if args.timeout_ms is None else args.timeout_ms
-    return D.connect(args.device, cfg, {"link": {"timeout_ms": timeout_ms}}, **options)
+    timeout_us = 800 if args.read_timeout_us is None else args.read_timeout_us
+    return D.connect(args.device, cfg, {"link": {"read_timeout_us": timeout_us}}, **options)
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -353,8 +356,10 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         encoder_offset=args.encoder_offset,
         hold_until_enabled=args.hold,
         realtime_priority=args.rt_priority,
+        clock=args.clock,
+        peer_timeout=args.peer_timeout,
     )
-    print(f"vssea emulator on {emu.address}", flush=True)
+    print(f"vssea emulator on {emu.address} ({args.clock} clock)", flush=True)
     # SIGTERM and Ctrl-C both end the run at a period boundary; the counters are printed.
     terminated: list[int] = []
     previous = signal.signal(signal.SIGTERM, lambda signum, frame: terminated.append(signum))
@@ -398,6 +403,31 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         print(f"vssea: error: the emulator's socket failed: {r['error']}", file=sys.stderr)
         return 1
     return 0
+
+
+def _link_args(p: argparse.ArgumentParser) -> None:
+    """The link and clock options of ``run --device`` and ``calibrate``."""
+    p.add_argument(
+        "--clock",
+        choices=("wall", "stepped"),
+        default="wall",
+        help="wall: real time on absolute deadlines (a bench; default); stepped: virtual time in lockstep with a device "
+        "on the stepped link clock (vssea emulate --clock stepped): the same result under any load",
+    )
+    p.add_argument(
+        "--peer-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="with --clock stepped: how long a silent device is waited for before it counts as gone, s (default 10)",
+    )
+    p.add_argument(
+        "--read-timeout-us",
+        type=float,
+        default=None,
+        help="with --device ADDR on the wall clock: how long a read waits for the device's frame, µs (default 800, or the "
+        "device configuration's link.read_timeout_us)",
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -449,9 +479,7 @@ def _parser() -> argparse.ArgumentParser:
         help="device configuration TOML (actuator, [link], [calibration], [limits], [homing]); its [link] address is "
         "used unless --device is given",
     )
-    r.add_argument(
-        "--timeout-ms", type=float, default=None, help="with --device ADDR: the host's read timeout per tick, ms (default 0.8)"
-    )
+    _link_args(r)
     r.add_argument(
         "--rt-priority",
         type=int,
@@ -481,7 +509,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="change a homing setting (repeatable), e.g. current=0.3",
     )
-    ca.add_argument("--timeout-ms", type=float, default=None, help="the host's read timeout per tick, ms (default 0.8)")
+    _link_args(ca)
     ca.set_defaults(func=_cmd_calibrate)
 
     ex = sub.add_parser("experiments", help="list the experiments with their modes, variants and paper defaults")
@@ -550,6 +578,21 @@ def _parser() -> argparse.ArgumentParser:
         metavar="A,B,C",
         help="counts added to the raw encoder counts (motor 1, link, motor 2): encoders that count from power-up, so "
         "the host must calibrate (default 0,0,0)",
+    )
+    em.add_argument(
+        "--clock",
+        choices=("wall", "stepped"),
+        default="wall",
+        help="wall: the device keeps real time on its own (default); stepped: virtual time in lockstep with its host "
+        "(the host must run with --clock stepped too)",
+    )
+    em.add_argument(
+        "--peer-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="with --clock stepped: the silence after which a host counts as gone, s (the device then runs on at wall "
+        "pace, so its watchdog trips; default 10)",
     )
     em.add_argument(
         "--hold",

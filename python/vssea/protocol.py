@@ -38,7 +38,9 @@ __all__ = [
     "CommandFrame",
     "Link",
     "ProtocolError",
+    "Release",
     "SensorFrame",
+    "Step",
     "WatchdogReset",
     "decode",
     "encode",
@@ -116,7 +118,26 @@ class WatchdogReset:
     timestamp_us: int = 0
 
 
-Frame = SensorFrame | CommandFrame | WatchdogReset
+@dataclass(frozen=True)
+class Step:
+    """The stepped link clock, both directions (type 4): host -> device "run period ``period``"
+    (everything it had to say before it was sent), device -> host "period ``period``'s sample
+    phase is over". Carries the sender's next sequence number without taking it."""
+
+    seq: int
+    period: int
+    timestamp_us: int = 0
+
+
+@dataclass(frozen=True)
+class Release:
+    """The host ends its session, host -> device (type 5, no payload)."""
+
+    seq: int
+    timestamp_us: int = 0
+
+
+Frame = SensorFrame | CommandFrame | WatchdogReset | Step | Release
 
 
 def _to_dict(frame) -> dict:
@@ -142,7 +163,11 @@ def _to_dict(frame) -> dict:
         }
     if isinstance(frame, WatchdogReset):
         return {"type": "watchdog_reset", "seq": frame.seq, "timestamp_us": frame.timestamp_us}
-    raise TypeError(f"expected a SensorFrame, CommandFrame, WatchdogReset or dict, got {type(frame).__name__}")
+    if isinstance(frame, Step):
+        return {"type": "step", "seq": frame.seq, "timestamp_us": frame.timestamp_us, "period": frame.period}
+    if isinstance(frame, Release):
+        return {"type": "release", "seq": frame.seq, "timestamp_us": frame.timestamp_us}
+    raise TypeError(f"expected a SensorFrame, CommandFrame, WatchdogReset, Step, Release or dict, got {type(frame).__name__}")
 
 
 def encode(frame: Frame | Mapping) -> bytes:
@@ -180,6 +205,10 @@ def decode(data: bytes) -> Frame:
         return CommandFrame(
             seq=d["seq"], timestamp_us=d["timestamp_us"], currents=tuple(d["currents"]), enable=bool(d["flags"] & _ENABLE)
         )
+    if kind == "step":
+        return Step(seq=d["seq"], period=d["period"], timestamp_us=d["timestamp_us"])
+    if kind == "release":
+        return Release(seq=d["seq"], timestamp_us=d["timestamp_us"])
     return WatchdogReset(seq=d["seq"], timestamp_us=d["timestamp_us"])
 
 
@@ -206,6 +235,10 @@ class Link:
     device from the previous host, and a runner connecting afterwards takes it back. Sending a
     disabling command (:meth:`query`) is how to read the status without enabling anything; a
     latched watchdog trip stays latched until :meth:`reset_watchdog`.
+
+    Against a device on the stepped link clock (``vssea emulate --clock stepped``) the device runs
+    a period only when asked: :meth:`step` asks for the next one and returns its sensor frame, and
+    :meth:`release` ends the session (the device's virtual time then stands still).
     """
 
     def __init__(self, address: str) -> None:
@@ -213,6 +246,7 @@ class Link:
         self._sock = socket.socket(socket.AF_INET6 if ":" in self.address[0] else socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.connect(self.address)
         self.seq = 1
+        self.period = 0
         self._t0 = time.monotonic_ns()
 
     def close(self) -> None:
@@ -243,6 +277,38 @@ class Link:
     def reset_watchdog(self) -> None:
         """Ask the device to clear a latched watchdog trip."""
         self.send(WatchdogReset(seq=self._next(), timestamp_us=self._now_us()))
+
+    def step(self, timeout: float = 10.0) -> SensorFrame | None:
+        """Stepped link clock: run the device's next period (``Step``) and return its sensor frame
+        when the device says the period's sample phase is over (None: the link lost the frame).
+        Raises :class:`ProtocolError` if the device does not answer within ``timeout`` s (it is not
+        on the stepped clock, or gone)."""
+        k = self.period
+        self.send(Step(seq=self.seq, period=k, timestamp_us=self._now_us()))
+        self.period += 1
+        newest = None
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise ProtocolError(f"no Step({k}) from the device within {timeout} s: is it on the stepped clock?")
+            self._sock.settimeout(left)
+            try:
+                data = self._sock.recv(2048)
+            except (TimeoutError, ConnectionRefusedError):
+                continue
+            try:
+                f = decode(data)
+            except ProtocolError:
+                continue
+            if isinstance(f, SensorFrame):
+                newest = f
+            elif isinstance(f, Step) and f.period == k:
+                return newest
+
+    def release(self) -> None:
+        """End this host's session (a stepped device then waits for the next host)."""
+        self.send(Release(seq=self._next(), timestamp_us=self._now_us()))
 
     def receive(self, timeout: float = 0.1) -> SensorFrame | None:
         """The next valid sensor frame within ``timeout`` s (None if none came); bad datagrams are skipped."""

@@ -111,10 +111,11 @@ class Run:
         the names shared with :data:`vssea.CHANNELS` mean the same, with the same units) and adds the
         timing channels; its summary is in ``params["device"]`` (:meth:`DeviceResult.to_run`)."""
         if not isinstance(result, SimResult):
-            from .device import DeviceResult
-
-            if isinstance(result, DeviceResult):
-                return result.to_run(config, experiment=experiment, mode=mode, variant=variant, params=params)
+            # A device result converts itself (the device package builds on this module, not
+            # the other way round).
+            to_run = getattr(result, "to_run", None)
+            if callable(to_run):
+                return to_run(config, experiment=experiment, mode=mode, variant=variant, params=params)
             raise TypeError(f"Run.from_sim takes a SimResult or a DeviceResult, got {type(result).__name__}")
         return cls(
             channels={name: np.array(result.channels[name]) for name, _, _ in CHANNELS},

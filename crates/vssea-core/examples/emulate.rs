@@ -22,9 +22,9 @@
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 use vssea_core::control::profile::Profile;
-use vssea_core::link::protocol::DEFAULT_WATCHDOG_US;
 use vssea_core::link::emulator::{Emulator, EmulatorOptions};
 use vssea_core::link::faults::LinkFaults;
+use vssea_core::link::protocol::DEFAULT_WATCHDOG_US;
 use vssea_core::link::LinkClock;
 use vssea_core::plant::dynamics::{Plant, PlantOptions, SpringModel, State};
 use vssea_core::plant::hardware::SimulatedHardware;
@@ -116,7 +116,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let hw =
         SimulatedHardware::new(plant, sensors, Profile::Constant(0.0)).with_encoder_offset(offset);
     let mut emu = Emulator::bind(hw, addr.as_str(), opts)?;
-    println!("vssea emulator on {} ({} clock)", emu.local_addr()?, opts.clock.name());
+    println!(
+        "vssea emulator on {} ({} clock)",
+        emu.local_addr()?,
+        opts.clock.name()
+    );
     let ticks = (seconds > 0.0).then(|| (seconds / dt).round() as u64);
     let ran = emu.run(ticks, &AtomicBool::new(false))?;
     let (out, inc) = emu.injected();

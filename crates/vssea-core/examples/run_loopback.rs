@@ -21,9 +21,9 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 use vssea_core::control::profile::Profile;
 use vssea_core::control::Mode;
-use vssea_core::link::protocol::{Calibration, SensorDecoder};
 use vssea_core::link::emulator::{Emulator, EmulatorOptions};
 use vssea_core::link::host::UdpHardware;
+use vssea_core::link::protocol::{Calibration, SensorDecoder};
 use vssea_core::link::LinkClock;
 use vssea_core::plant::dynamics::SpringModel;
 use vssea_core::realtime::clock::WallClock;
@@ -97,7 +97,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         match addr {
             Some(a) => {
                 let mut hw = UdpHardware::connect(a.as_str(), dec, LinkClock::Wall, timeout)?;
-                let log = run_scenario(&cfg, &sc, &mut hw, &mut wall(), &opts, &stop, &mut |_| true)?;
+                let log =
+                    run_scenario(&cfg, &sc, &mut hw, &mut wall(), &opts, &stop, &mut |_| true)?;
                 println!("host link: {:?}", hw.stats());
                 log
             }
@@ -109,11 +110,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     ..EmulatorOptions::default()
                 };
                 let mut emu = Emulator::bind(device, "127.0.0.1:0", emu_opts)?;
-                let mut hw = UdpHardware::connect(emu.local_addr()?, dec, LinkClock::Wall, timeout)?;
+                let mut hw =
+                    UdpHardware::connect(emu.local_addr()?, dec, LinkClock::Wall, timeout)?;
                 let dev_stop = AtomicBool::new(false);
                 let (log, dev) = std::thread::scope(|s| {
                     let t = s.spawn(|| emu.run(None, &dev_stop).map(|_| emu.stats()));
-                    let log = run_scenario(&cfg, &sc, &mut hw, &mut wall(), &opts, &stop, &mut |_| true);
+                    let log =
+                        run_scenario(&cfg, &sc, &mut hw, &mut wall(), &opts, &stop, &mut |_| true);
                     dev_stop.store(true, std::sync::atomic::Ordering::Relaxed);
                     (log, t.join().expect("emulator thread"))
                 });

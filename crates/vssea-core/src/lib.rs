@@ -33,6 +33,8 @@ pub mod fault;
 pub mod link;
 pub mod map;
 pub mod mechanism;
+#[cfg(feature = "std")]
+pub mod overlay;
 pub mod plant;
 pub mod realtime;
 pub mod sim;

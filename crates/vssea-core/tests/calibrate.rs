@@ -222,8 +222,15 @@ fn each_failure_says_why() {
     b.status = DeviceStatus::WATCHDOG_TRIPPED;
     let e = go(&mut b, &cfg, &nominal(&cfg), &opts).unwrap_err();
     assert_eq!(e.name(), "watchdog_tripped");
-    assert!(matches!(e, CalibrationError::Safety { tick: 0, .. }), "{e:?}");
-    assert!(e.to_string().contains("already tripped before the calibration began"), "{e}");
+    assert!(
+        matches!(e, CalibrationError::Safety { tick: 0, .. }),
+        "{e:?}"
+    );
+    assert!(
+        e.to_string()
+            .contains("already tripped before the calibration began"),
+        "{e}"
+    );
     assert!(e.to_string().contains("vssea device reset"), "{e}");
     let mut b = broken(device(&cfg, 0.05, 0.0, 0.0));
     b.status = DeviceStatus::ESTOP;
@@ -272,7 +279,10 @@ fn stepped_host(cfg: &ActuatorConfig, addr: std::net::SocketAddr) -> UdpHardware
 }
 
 /// Run `emu` in a thread until `body` is done.
-fn with<T>(mut emu: Emulator<SimulatedHardware<'static>>, body: impl FnOnce() -> T) -> (T, Emulator<SimulatedHardware<'static>>) {
+fn with<T>(
+    mut emu: Emulator<SimulatedHardware<'static>>,
+    body: impl FnOnce() -> T,
+) -> (T, Emulator<SimulatedHardware<'static>>) {
     let stop = AtomicBool::new(false);
     std::thread::scope(|s| {
         let dev = s.spawn(|| {
@@ -296,7 +306,9 @@ fn calibrates_through_the_emulator_over_loopback() {
     let emu = Emulator::bind(device(&cfg, 0.06, 0.1, 0.1), "127.0.0.1:0", opts).unwrap();
     let addr = emu.local_addr().unwrap();
     let mut host = stepped_host(&cfg, addr);
-    let (result, emu) = with(emu, || go(&mut host, &cfg, &nominal(&cfg), &HomingOptions::default()));
+    let (result, emu) = with(emu, || {
+        go(&mut host, &cfg, &nominal(&cfg), &HomingOptions::default())
+    });
     let (cal, rep) = result.unwrap();
     let (in_cal, in_rep) = go(
         &mut device(&cfg, 0.06, 0.1, 0.1).with_wire_precision(true),
@@ -354,13 +366,28 @@ fn a_watchdog_trip_during_the_calibration_says_so() {
         from: 200,
         tick: 0,
     };
-    let (result, emu) = with(emu, || go(&mut host, &cfg, &nominal(&cfg), &HomingOptions::default()));
+    let (result, emu) = with(emu, || {
+        go(&mut host, &cfg, &nominal(&cfg), &HomingOptions::default())
+    });
     let e = result.unwrap_err();
     assert_eq!(e.name(), "watchdog_tripped");
     let trip = emu.watchdog_trip().unwrap();
     // The last command answered sample 199; the trip zeroed period 204; the host reads it in
     // the sample of period 205 (its tick 205).
-    assert_eq!((trip.last_command_period, trip.trip_period), (Some(199), 204));
-    assert_eq!(e, CalibrationError::Safety { fault: vssea_core::realtime::safety::SafetyFault::WatchdogTripped, tick: 205 });
-    assert!(e.to_string().contains("tripped during the calibration, at tick 205"), "{e}");
+    assert_eq!(
+        (trip.last_command_period, trip.trip_period),
+        (Some(199), 204)
+    );
+    assert_eq!(
+        e,
+        CalibrationError::Safety {
+            fault: vssea_core::realtime::safety::SafetyFault::WatchdogTripped,
+            tick: 205
+        }
+    );
+    assert!(
+        e.to_string()
+            .contains("tripped during the calibration, at tick 205"),
+        "{e}"
+    );
 }

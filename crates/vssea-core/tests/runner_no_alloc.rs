@@ -17,8 +17,8 @@ use vssea_core::plant::hardware::Backend;
 use vssea_core::realtime::clock::{Clock, SteppedClock, WallClock};
 use vssea_core::realtime::log::RUN_CHANNELS;
 use vssea_core::realtime::manager::{run_into, simulated_backend, RunOptions, StopReason};
-use vssea_core::sim::ScenarioController;
 use vssea_core::sim::Scenario;
+use vssea_core::sim::ScenarioController;
 use vssea_core::ActuatorConfig;
 
 mod common;

@@ -261,6 +261,15 @@ impl fmt::Display for CalibrationError {
                 "the device watchdog tripped during the calibration, at tick {tick}: the host's \
                  commands stopped reaching the device in time (a stalled host or a lossy link)"
             ),
+            CalibrationError::Safety {
+                fault: crate::realtime::safety::SafetyFault::LinkLost { missed },
+                tick,
+            } => write!(
+                f,
+                "calibration stopped at tick {tick}: no fresh reading for {missed} consecutive \
+                 ticks (limits.max_missed_reads), link lost: are the encoders powered and the \
+                 device connected?"
+            ),
             CalibrationError::Safety { fault, tick } => {
                 write!(f, "calibration stopped at tick {tick} by a safety check: {fault}")
             }

@@ -305,6 +305,10 @@ impl UdpHardware {
         match encode(&msg, &mut buf).map(|n| self.socket.send(&buf[..n])) {
             Ok(Ok(_)) if matches!(payload, Payload::Step(_)) => self.stats.steps_sent += 1,
             Ok(Ok(_)) => self.stats.sent += 1,
+            // An ICMP "port unreachable" for an earlier datagram: the device's port is closed
+            // (it died or restarts). UDP has no connection to fail: counted, and the readings
+            // that stop coming are what the safety monitor acts on (link loss).
+            Ok(Err(e)) if e.kind() == io::ErrorKind::ConnectionRefused => self.stats.refused += 1,
             _ => self.stats.send_errors += 1,
         }
     }

@@ -97,6 +97,9 @@ mod std_parts {
         pub missed: u64,
         /// Frames that could not be sent (socket error, or a value the format refuses).
         pub send_errors: u64,
+        /// Host: sends the OS refused because the device's port reported itself closed (an
+        /// ICMP "port unreachable" for an earlier datagram).
+        pub refused: u64,
         /// Host: valid fresh sensor frames skipped because a newer one was already waiting.
         pub superseded: u64,
         /// Host, wall clock: schedule corrections toward the device's clock, earlier (a frame

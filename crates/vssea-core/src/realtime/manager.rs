@@ -241,12 +241,23 @@ impl Schedule {
     }
 }
 
-/// Calls [`Backend::safe_stop`] when dropped, also while unwinding from a panic.
-struct SafeStop<'b, B: Backend + ?Sized>(&'b mut B);
+/// The backend during a run: [`SafeStop::stop`] stops it safely once; dropping it stops it if
+/// nothing did (also while unwinding from a panic). So a backend gets exactly one safe stop
+/// per run, however the run ends.
+struct SafeStop<'b, B: Backend + ?Sized>(&'b mut B, bool);
+
+impl<B: Backend + ?Sized> SafeStop<'_, B> {
+    fn stop(&mut self) {
+        if !self.1 {
+            self.1 = true;
+            self.0.safe_stop();
+        }
+    }
+}
 
 impl<B: Backend + ?Sized> Drop for SafeStop<'_, B> {
     fn drop(&mut self) {
-        self.0.safe_stop();
+        self.stop();
     }
 }
 
@@ -328,7 +339,7 @@ pub fn run_into<B: Backend + ?Sized>(
     // Before the backend's prepare (the UDP link times the device's frames there).
     let rt = RealtimeGuard::request(opts.realtime_priority.filter(|_| !virtual_time));
     summary.realtime = rt.status();
-    let guard = SafeStop(backend);
+    let mut guard = SafeStop(backend, false);
     if let Err(e) = guard.0.prepare() {
         summary.stop = StopReason::Backend(e);
         summary.faults.push(0, FaultCause::Backend(e));
@@ -401,7 +412,7 @@ pub fn run_into<B: Backend + ?Sized>(
                     Err(e) => {
                         row.fill_reading(None);
                         row.fill_control(&ControlLog::default(), None, false);
-                        guard.0.safe_stop();
+                        guard.stop();
                         let t2 = clock.now();
                         row.write_io = secs(t2.saturating_sub(t1));
                         row.fresh = 0.0;
@@ -441,7 +452,7 @@ pub fn run_into<B: Backend + ?Sized>(
                 let mut finished = None;
                 match (fault, step) {
                     (Some(_), _) => {
-                        guard.0.safe_stop();
+                        guard.stop();
                         enabled = false;
                         row.fill_control(&log, Some(&zero), false);
                     }
@@ -454,12 +465,12 @@ pub fn run_into<B: Backend + ?Sized>(
                         row.fill_control(&log, Some(&commands), enable);
                         if let Err(e) = r {
                             backend_error = Some(e);
-                            guard.0.safe_stop();
+                            guard.stop();
                         }
                     }
                     (None, ControlStep::Hold) => row.fill_control(&log, None, false),
                     (None, s @ (ControlStep::Done | ControlStep::Failed)) => {
-                        guard.0.safe_stop();
+                        guard.stop();
                         enabled = false;
                         row.fill_control(&log, Some(&zero), false);
                         finished = Some(s);
@@ -736,6 +747,12 @@ pub fn run_calibration<B: Backend + ?Sized>(
     };
     let tick = log.summary.stop_tick.unwrap_or(log.summary.rows as u64);
     match log.summary.stop {
+        // The device never reported itself enabled: the calibration's own words say what to
+        // check (the enable input, the e-stop).
+        StopReason::Fault(SafetyFault::DeviceDisabled) => cal.abort(CalibrationError::NotEnabled),
+        StopReason::Fault(SafetyFault::DeviceFault { status }) => {
+            cal.abort(CalibrationError::DeviceFault { status })
+        }
         StopReason::Fault(fault) => cal.abort(CalibrationError::Safety { fault, tick }),
         StopReason::Backend(e) => cal.abort(CalibrationError::Backend(e)),
         StopReason::StopFlag | StopReason::Observer => cal.abort(CalibrationError::Stopped),
