@@ -89,7 +89,13 @@ def _emulator(rt_priority: int | None):
 
 def _run(path: str, seconds: float, rt_priority: int | None = None) -> dict:
     sim = vssea.Simulator(spring=SPRING)
-    opts = {"spring": SPRING, "limits": LIMITS, "max_consecutive_overruns": 0, "realtime_priority": rt_priority, "raise_on_fault": False}
+    opts = {
+        "spring": SPRING,
+        "limits": LIMITS,
+        "max_consecutive_overruns": 0,
+        "realtime_priority": rt_priority,
+        "raise_on_fault": False,
+    }
     emu = None
     extra = {}
     try:
@@ -100,7 +106,9 @@ def _run(path: str, seconds: float, rt_priority: int | None = None) -> dict:
         elif path in ("udp", "py-udp"):
             emu, addr = _emulator(rt_priority)
             if path == "udp":
-                dev = D.connect(addr, limits=LIMITS, max_consecutive_overruns=0, realtime_priority=rt_priority, raise_on_fault=False)
+                dev = D.connect(
+                    addr, limits=LIMITS, max_consecutive_overruns=0, realtime_priority=rt_priority, raise_on_fault=False
+                )
             else:
                 drv = LinkDriver(addr)
                 dev = D.Device(drv, **opts)

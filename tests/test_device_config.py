@@ -6,7 +6,6 @@ calibrates ``vssea emulate`` (encoders offset from power-up) with ``vssea calibr
 then runs an experiment from the saved file on the same emulator (each host process is a new
 session of the device)."""
 
-import json
 import subprocess
 import sys
 
