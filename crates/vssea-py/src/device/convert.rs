@@ -186,9 +186,11 @@ pub(crate) fn link_faults(name: &str, d: Option<&Bound<'_, PyDict>>) -> R<LinkFa
                 f.delay = Duration::from_secs_f64(s);
             }
             "seed" => f.seed = v.extract().map_err(|_| bad("an int >= 0"))?,
-            _ => return Err(Error(crate::sim::ScenarioError::new_err(format!(
+            _ => {
+                return Err(Error(crate::sim::ScenarioError::new_err(format!(
                 "{name}.{key}: unknown; one of loss, corrupt_crc, duplicate, reorder, delay, seed"
-            )))),
+            ))))
+            }
         }
     }
     f.validate()
