@@ -10,15 +10,20 @@ use core::fmt;
 use std::vec::Vec;
 
 macro_rules! run_channels {
-    ($( $field:ident = $name:literal, $unit:literal, $doc:literal; )*) => {
-        /// One row of the run log: a field per [`RUN_CHANNELS`] entry, in order.
+    ($( $field:ident = $name:literal $(, $unit:literal, $doc:literal)?; )*) => {
+        /// One row of the run log: a field per [`RUN_CHANNELS`] entry, in order (each field's
+        /// unit and description are its entry's).
         #[derive(Clone, Copy, Debug, PartialEq, Default)]
         pub struct TickRow {
-            $( #[doc = concat!($doc, " (", $unit, ")")] pub $field: f64, )*
+            $( #[doc = concat!("`", $name, "`: see [`RUN_CHANNELS`].")] pub $field: f64, )*
         }
 
-        /// Every run-log channel, in buffer order: `(name, unit, description)`.
-        pub const RUN_CHANNELS: &[(&str, &str, &str)] = &[ $( ($name, $unit, $doc), )* ];
+        /// Every run-log channel, in buffer order: `(name, unit, description)`. The channels the
+        /// run log shares with the simulation (`sim::CHANNELS`) take their unit and description
+        /// from there: one description per name.
+        pub const RUN_CHANNELS: &[(&str, &str, &str)] = &[
+            $( run_channels!(@entry $name $(, $unit, $doc)?), )*
+        ];
 
         impl TickRow {
             /// The values in [`RUN_CHANNELS`] order.
@@ -34,6 +39,16 @@ macro_rules! run_channels {
             }
         }
     };
+    (@entry $name:literal, $unit:literal, $doc:literal) => {
+        ($name, $unit, $doc)
+    };
+    (@entry $name:literal) => {
+        (
+            $name,
+            crate::sim::channel_info($name).0,
+            crate::sim::channel_info($name).1,
+        )
+    };
 }
 
 /// Number of run-log channels.
@@ -41,7 +56,7 @@ pub const RUN_CHANNEL_COUNT: usize = 42;
 
 run_channels! {
     tick = "tick", "1", "Scheduled tick k";
-    t = "t", "s", "Scheduled time k dt";
+    t = "t";
     t_start = "t_start", "s", "Actual start of the tick on the run's clock since the first deadline (NaN if missed)";
     period = "period", "s", "Time since the previous executed tick's start (NaN for the first)";
     lateness = "lateness", "s", "Start minus deadline (0 on the stepped clock)";
@@ -53,32 +68,32 @@ run_channels! {
     missed_total = "missed_total", "1", "Missed deadlines so far";
     fresh = "fresh", "0/1", "The reading was a new sample";
     sample_tick = "sample_tick", "1", "The reading's sample index on the backend's clock: the device's periods since its first frame taken (a step over 1 from the last reading: the device ran periods the host did not see), the tick for the simulated actuator; NaN if missed";
-    meas_q_g = "meas_q_g", "rad", "Gear angle from the motor-1 encoder";
-    meas_q_l = "meas_q_l", "rad", "Link angle from the link encoder";
-    meas_q_m2 = "meas_q_m2", "rad", "Motor-2 angle from its encoder";
-    meas_x_r = "meas_x_r", "m", "Roller position eta q_m2";
-    meas_deflection = "meas_deflection", "rad", "Measured deflection q_l - q_g";
-    est_w_g = "est_w_g", "rad/s", "Estimated gear speed";
-    est_w_l = "est_w_l", "rad/s", "Estimated link speed";
-    est_w_m2 = "est_w_m2", "rad/s", "Estimated motor-2 speed";
-    est_deflection_rate = "est_deflection_rate", "rad/s", "Estimated deflection rate";
-    meas_i_m1 = "meas_i_m1", "A", "Measured motor-1 current";
-    meas_i_m2 = "meas_i_m2", "A", "Measured motor-2 current";
+    meas_q_g = "meas_q_g";
+    meas_q_l = "meas_q_l";
+    meas_q_m2 = "meas_q_m2";
+    meas_x_r = "meas_x_r", "m", "Roller position eta q_m2 from the motor-2 encoder";
+    meas_deflection = "meas_deflection";
+    est_w_g = "est_w_g";
+    est_w_l = "est_w_l";
+    est_w_m2 = "est_w_m2";
+    est_deflection_rate = "est_deflection_rate";
+    meas_i_m1 = "meas_i_m1";
+    meas_i_m2 = "meas_i_m2";
     counts_m1 = "counts_m1", "counts", "Raw motor-1 encoder counts";
     counts_l = "counts_l", "counts", "Raw link encoder counts";
     counts_m2 = "counts_m2", "counts", "Raw motor-2 encoder counts";
-    reference = "ref", "rad|Nm", "Motor-1 reference";
-    reference_rate = "ref_rate", "rad/s|Nm/s", "Its rate";
-    ref_stiffness = "ref_stiffness", "Nm/rad|m", "Motor-2 reference (stiffness, or roller position)";
-    ref_x_r = "ref_x_r", "m", "Roller position reference (NaN when motor 2 is off)";
-    error = "error", "rad", "Motor-1 loop error (paper's sign)";
-    tau_m = "tau_m", "Nm", "Motor-1 command at the gear output";
-    tau_m2 = "tau_m2", "Nm", "Motor-2 torque command";
-    i_m1_cmd = "i_m1_cmd", "A", "Motor-1 current sent (0 after a fault, NaN if nothing was sent)";
-    i_m2_cmd = "i_m2_cmd", "A", "Motor-2 current sent (0 after a fault, NaN if nothing was sent)";
+    reference = "ref";
+    reference_rate = "ref_rate";
+    ref_stiffness = "ref_stiffness";
+    ref_x_r = "ref_x_r";
+    error = "error";
+    tau_m = "tau_m";
+    tau_m2 = "tau_m2";
+    i_m1_cmd = "i_m1_cmd";
+    i_m2_cmd = "i_m2_cmd";
     enabled = "enabled", "0/1", "The drivers were enabled by what was sent (NaN if nothing was sent)";
     device_status = "device_status", "bits", "Device status bits of the reading (protocol::DeviceStatus)";
-    faults = "faults", "bits", "Controller fault bits (fault::Faults)";
+    faults = "faults";
     safety_fault = "safety_fault", "code", "Safety fault code (safety::FAULTS; 0: none)";
     overruns_in_row = "overruns_in_row", "1", "Consecutive overrun or missed ticks up to this one";
     stale_in_row = "stale_in_row", "1", "Consecutive stale readings up to this one";
@@ -406,6 +421,18 @@ mod tests {
         let row = TickRow::from_values(v);
         assert_eq!(row.values(), v);
         assert_eq!(row.i_m1_cmd, channel_index("i_m1_cmd").unwrap() as f64);
+    }
+
+    #[test]
+    fn a_name_in_both_logs_has_one_unit_and_one_description() {
+        let mut shared = 0;
+        for (name, unit, doc) in RUN_CHANNELS {
+            if let Some((_, u, d)) = crate::sim::CHANNELS.iter().find(|c| c.0 == *name) {
+                assert_eq!((unit, doc), (u, d), "{name}");
+                shared += 1;
+            }
+        }
+        assert_eq!(shared, 21);
     }
 
     #[test]

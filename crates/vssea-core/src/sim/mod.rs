@@ -120,7 +120,7 @@ macro_rules! channels {
 }
 
 channels! {
-    Time = "t", "s", "Time `tick * dt`.";
+    Time = "t", "s", "Scheduled time `tick * dt`.";
     GearAngle = "q_g", "rad", "Gear angle `q_m1 / N` (truth).";
     GearSpeed = "w_g", "rad/s", "Gear speed (truth).";
     LinkAngle = "q_l", "rad", "Link angle (truth, never wrapped).";
@@ -130,16 +130,16 @@ channels! {
     Roller = "x_r", "m", "Roller position `eta q_m2` from the clamp (truth).";
     Deflection = "deflection", "rad", "Deflection `q_l - q_g` (truth).";
     DeflectionRate = "deflection_rate", "rad/s", "Deflection rate (truth).";
-    MeasGear = "meas_q_g", "rad", "Gear angle from the motor-1 encoder.";
+    MeasGear = "meas_q_g", "rad", "Gear angle from the motor-1 encoder (`q_m1 / N`).";
     MeasLink = "meas_q_l", "rad", "Link angle from the link encoder.";
     MeasMotor2 = "meas_q_m2", "rad", "Motor-2 angle from its encoder.";
-    MeasDeflection = "meas_deflection", "rad", "Measured deflection.";
+    MeasDeflection = "meas_deflection", "rad", "Measured deflection `q_l - q_g`.";
     EstGearSpeed = "est_w_g", "rad/s", "Estimated gear speed.";
     EstLinkSpeed = "est_w_l", "rad/s", "Estimated link speed.";
     EstMotor2Speed = "est_w_m2", "rad/s", "Estimated motor-2 speed.";
     EstDeflectionRate = "est_deflection_rate", "rad/s", "Estimated deflection rate.";
-    Reference = "ref", "rad|Nm", "Motor-1 reference (rad; Nm in torque mode; deflection in the paper's sign).";
-    ReferenceRate = "ref_rate", "rad/s|Nm/s", "Its rate.";
+    Reference = "ref", "rad|Nm", "Motor-1 reference (rad; Nm in torque mode; a deflection in the paper's sign).";
+    ReferenceRate = "ref_rate", "rad/s|Nm/s", "Rate of the motor-1 reference.";
     Motor2Reference = "ref_stiffness", "Nm/rad|m", "Motor-2 reference (stiffness, or roller position in roller mode).";
     RollerReference = "ref_x_r", "m", "Roller position reference (NaN when motor 2 is off).";
     Error = "error", "rad", "Motor-1 loop error `ref - measured` (paper's sign).";
@@ -151,12 +151,12 @@ channels! {
     Pid2P = "pid2_p", "Nm", "Motor-2 PID proportional term.";
     Pid2I = "pid2_i", "Nm", "Motor-2 PID integral term.";
     Pid2D = "pid2_d", "Nm", "Motor-2 PID derivative term.";
-    CurrentCmd1 = "i_m1_cmd", "A", "Motor-1 current set-point.";
+    CurrentCmd1 = "i_m1_cmd", "A", "Motor-1 current set-point sent (a device run: 0 with a safe stop, NaN when nothing was sent).";
     Current1 = "i_m1", "A", "Motor-1 driver output current (after limits), applied over the tick.";
-    CurrentCmd2 = "i_m2_cmd", "A", "Motor-2 current set-point.";
+    CurrentCmd2 = "i_m2_cmd", "A", "Motor-2 current set-point sent (a device run: 0 with a safe stop, NaN when nothing was sent).";
     Current2 = "i_m2", "A", "Motor-2 driver output current (after limits).";
-    MeasCurrent1 = "meas_i_m1", "A", "Measured motor-1 current (last tick's output, with noise).";
-    MeasCurrent2 = "meas_i_m2", "A", "Measured motor-2 current.";
+    MeasCurrent1 = "meas_i_m1", "A", "Measured motor-1 current (the driver's output over the last tick, with the sensor's noise).";
+    MeasCurrent2 = "meas_i_m2", "A", "Measured motor-2 current (the driver's output over the last tick, with the sensor's noise).";
     SpringTorque = "tau_s", "Nm", "Spring torque `tau_s(q)` (on the link as `-tau_s`).";
     Stiffness = "stiffness", "Nm/rad", "Local stiffness `d tau_s / dq`.";
     StiffnessZero = "stiffness_zero", "Nm/rad", "Zero-deflection stiffness at the roller position.";
@@ -173,7 +173,37 @@ channels! {
     Motor2Mechanical = "m2_mech_energy", "J", "Work of motor 2's torque since t = 0.";
     Motor2Electrical = "m2_elec_energy", "J", "Electrical energy into motor 2 since t = 0 (regeneration negative).";
     LoadWork = "load_work", "J", "Work done on the link by the load torque since t = 0.";
-    FaultBits = "faults", "bits", "Fault bit set of the tick (`Faults`, as an integer).";
+    FaultBits = "faults", "bits", "Fault bits of the tick (`fault::Faults` as an integer: the controller's; a simulation adds the plant's).";
+}
+
+/// The unit and description of a recorded channel, by name, at compile time (the run log takes
+/// the channels it shares with the simulation from here: one description per name). Panics
+/// (a compile error in a constant) for a name that is not in [`CHANNELS`].
+pub const fn channel_info(name: &str) -> (&'static str, &'static str) {
+    let mut i = 0;
+    while i < CHANNELS.len() {
+        let (n, unit, doc) = CHANNELS[i];
+        if const_str_eq(n, name) {
+            return (unit, doc);
+        }
+        i += 1;
+    }
+    panic!("not a channel of sim::CHANNELS")
+}
+
+const fn const_str_eq(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < a.len() {
+        if a[i] != b[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
 }
 
 /// What a run returns besides the recording.
