@@ -14,6 +14,7 @@
 use crate::config::ActuatorConfig;
 use crate::error::MapError;
 use crate::map::{Grid, Node, TorqueMap};
+use std::path::{Path, PathBuf};
 use std::string::String;
 use std::vec::Vec;
 
@@ -153,7 +154,14 @@ impl TorqueMap {
         if !crc_ok() {
             return Err(checksum(bytes));
         }
-        header.config.validate()?;
+        header.config.validate().map_err(MapError::EmbeddedConfig)?;
+        // A built map spans the configured roller travel exactly.
+        let (x0, x1) = (header.config.rollers.min, header.config.rollers.max);
+        if g.x_min != x0 || g.x_max != x1 || !(g.q_max < crate::map::Q_MAX_LIMIT) {
+            return Err(MapError::Header {
+                what: "the grid does not span the configuration's roller travel with q_max < 1.5",
+            });
+        }
         if let Some(cfg) = expected {
             if *cfg != header.config {
                 return Err(MapError::ConfigMismatch);
@@ -179,6 +187,20 @@ impl TorqueMap {
                 what: "a table value is not finite",
             });
         }
+        // Safe deflections are what `Vsam::safe_deflection` returns: within the hard stop.
+        let safe_range = crate::error::Range::closed(0.0, header.config.vsam.deflection_limit);
+        if let Some((index, &value)) = safe
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !safe_range.contains(**v))
+        {
+            return Err(MapError::TableValue {
+                table: "safe_deflection",
+                index,
+                value,
+                range: safe_range,
+            });
+        }
         Ok(TorqueMap::from_tables(
             header.config,
             g,
@@ -190,19 +212,61 @@ impl TorqueMap {
     }
 
     /// Write the map to `path` in the documented format.
-    pub fn save(&self, path: &std::path::Path) -> Result<(), MapError> {
-        std::fs::write(path, self.to_bytes()).map_err(|e| MapError::Io(e.kind()))
+    pub fn save(&self, path: &Path) -> Result<(), MapFileError> {
+        std::fs::write(path, self.to_bytes()).map_err(|error| MapFileError::Io {
+            path: path.to_path_buf(),
+            error,
+        })
     }
 
     /// Read a map from `path`; see [`TorqueMap::from_bytes`].
-    pub fn load(
-        path: &std::path::Path,
-        expected: Option<&ActuatorConfig>,
-    ) -> Result<Self, MapError> {
-        let bytes = std::fs::read(path).map_err(|e| MapError::Io(e.kind()))?;
-        Self::from_bytes(&bytes, expected)
+    pub fn load(path: &Path, expected: Option<&ActuatorConfig>) -> Result<Self, MapFileError> {
+        let bytes = std::fs::read(path).map_err(|error| MapFileError::Io {
+            path: path.to_path_buf(),
+            error,
+        })?;
+        Self::from_bytes(&bytes, expected).map_err(|error| MapFileError::Invalid {
+            path: path.to_path_buf(),
+            error,
+        })
     }
 }
+
+/// Reading or writing a map file failed: which file, and why.
+#[derive(Debug)]
+pub enum MapFileError {
+    /// The file could not be read or written.
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's error.
+        error: std::io::Error,
+    },
+    /// The file was read but is not a valid map (or not the expected one).
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        error: MapError,
+    },
+}
+
+impl core::fmt::Display for MapFileError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            MapFileError::Io { path, error } => {
+                write!(
+                    f,
+                    "cannot access torque map file {}: {error}",
+                    path.display()
+                )
+            }
+            MapFileError::Invalid { path, error } => write!(f, "{}: {error}", path.display()),
+        }
+    }
+}
+
+impl std::error::Error for MapFileError {}
 
 fn checksum(bytes: &[u8]) -> MapError {
     let len = bytes.len();

@@ -1016,6 +1016,26 @@ impl<'a> MapView<'a> {
     }
 }
 
+/// The numbers of grid nodes a map may have along each axis, `[4, 4096]` (4096 x 4096 nodes
+/// are 1.6 GB of tables).
+pub const NODES: (usize, usize) = (4, 4096);
+
+/// The largest deflection a map may tabulate is below this, rad (the model fails at pi/2).
+pub const Q_MAX_LIMIT: f64 = 1.5;
+
+/// Check a number of grid nodes (`name` is `nx` or `nq`) against [`NODES`]; the value is an
+/// `f64` so that callers can pass what they were given (negative, fractional, huge) and get
+/// the error that names it.
+#[cfg(feature = "alloc")]
+pub fn check_nodes(name: &'static str, value: f64) -> Result<usize, MapError> {
+    let range = crate::error::Range::closed(NODES.0 as f64, NODES.1 as f64);
+    if range.contains(value) && value == libm::trunc(value) {
+        Ok(value as usize)
+    } else {
+        Err(MapError::OutOfRange { name, value, range })
+    }
+}
+
 /// Options of [`TorqueMap::build`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BuildOptions {
@@ -1059,22 +1079,14 @@ impl TorqueMap {
         let vsam = Vsam::new(config)?;
         let cap = config.vsam.deflection_limit;
         let q_max = opts.q_max.unwrap_or(1.1 * cap);
-        for (name, v) in [("nx", opts.nx), ("nq", opts.nq)] {
-            if !(4..=4096).contains(&v) {
-                return Err(MapError::OutOfRange {
-                    name,
-                    value: v as f64,
-                    min: 4.0,
-                    max: 4096.0,
-                });
-            }
-        }
-        if !(q_max.is_finite() && q_max > 0.0 && q_max < 1.5) {
+        check_nodes("nx", opts.nx as f64)?;
+        check_nodes("nq", opts.nq as f64)?;
+        let q_range = crate::error::Range::open(0.0, Q_MAX_LIMIT);
+        if !q_range.contains(q_max) {
             return Err(MapError::OutOfRange {
                 name: "q_max",
                 value: q_max,
-                min: 0.0,
-                max: 1.5,
+                range: q_range,
             });
         }
         let (x_min, x_max) = vsam.roller_limits();

@@ -5,6 +5,7 @@
 //! and the R_D series of Sec. 4.
 //! One duplication loop serves R_F and R_D together because both duplicate the same triple.
 
+use crate::error::{ElasticaError, Range};
 use libm::sqrt;
 
 /// Duplication stops once every argument is within this relative distance of the mean; the
@@ -12,37 +13,106 @@ use libm::sqrt;
 /// round-off (checked by `series_order::seventh_order_series_is_consistent`).
 const TOL: f64 = 1.0e-2;
 
-/// `R_F(x, y, z)` and `R_D(x, y, z)` (the last argument is R_D's distinguished one).
+/// The most duplications any call makes: enough for every argument triple with at most one
+/// zero, whatever the ratio of the others, so that a solver built on these integrals runs in
+/// bounded time even on inputs outside its domain (NaN, two zeros), which give NaN.
 ///
-/// Preconditions (not checked in release builds): `x, y, z >= 0`, at most one of them zero,
-/// and `z > 0`. Returns `(R_F, R_D)`.
+/// Why 16 suffice. One step maps `t -> (t + lambda) / 4` for each argument, so every
+/// difference of two arguments shrinks by exactly 4, and the mean `A_n` decreases (lambda <=
+/// x + y + z by `sqrt(ab) <= (a + b) / 2`) toward the common limit `mu = R_F(x, y, z)^-2`
+/// (R_F is invariant under the step and `R_F(mu, mu, mu) = mu^-1/2`). So after `n` steps every
+/// `|A_n - t_n| <= 4^-n max(x, y, z) <= 4^-n y_max R_F^2 A_n` with `y_max` the largest argument.
+/// R_F decreases in each argument, so with `z` the middle one `R_F(x, y, z) <= R_F(0, y, z) =
+/// K(k) / sqrt(y)`, `k^2 = 1 - z/y`, and `K(k) <= pi/2 + ln(1/k') = pi/2 + ln(y/z)/2`. Between
+/// [`ARG_MAX`] and the smallest positive f64 `ln(y/z)/2 < 727`, so the stopping test holds once
+/// `4^-n (pi/2 + 728)^2 <= TOL`, i.e. at `n = 13`. The elastica's own arguments (all in
+/// `[0, 2]`, ratios below `e^1400`) need at most 12; `duplications_stay_within_the_bound`
+/// checks the count on random and extreme triples.
+pub const MAX_DUPLICATIONS: u32 = 16;
+
+/// The largest argument accepted by the checked functions: `t + lambda <= 4 max(x, y, z)`
+/// must not overflow.
+pub const ARG_MAX: f64 = 1e300;
+
+/// The smallest nonzero argument accepted by the checked functions: the duplication moves
+/// the arguments toward `R_F^-2 >= 4 m / (pi/2 + 727)^2` (`m` the middle argument), which then
+/// stays a normal number (subnormal triples lose their bits, and two of them round to zero).
+pub const ARG_MIN: f64 = 1e-300;
+
+/// `R_F(x, y, z)` and `R_D(x, y, z)` (the last argument is R_D's distinguished one), checked:
+/// every argument 0 or in `[ARG_MIN, ARG_MAX]`, `z > 0` and at most one of `x, y` zero. Returns
+/// `(R_F, R_D)`; the error names the first bad argument.
+pub fn rf_rd(x: f64, y: f64, z: f64) -> Result<(f64, f64), ElasticaError> {
+    check_args(x, y, z)?;
+    let (rf, rd, _) = rf_rd_counted(x, y, z);
+    Ok((rf, rd))
+}
+
+/// `R_F(x, y, z)`, `R_D(x, y, z)` and `R_D(y, z, x)` from one duplication loop, checked: every
+/// argument in `[ARG_MIN, ARG_MAX]` except `y`, which may be 0.
+///
+/// The third value (R_D with `x` distinguished) gives the partial derivative
+/// `dR_F/dx = -R_D(y, z, x) / 6`.
+pub fn rf_rd_rdx(x: f64, y: f64, z: f64) -> Result<(f64, f64, f64), ElasticaError> {
+    check_args(x, y, z)?;
+    if x == 0.0 {
+        return Err(ElasticaError::OutOfRange {
+            name: "x",
+            value: x,
+            range: Range::closed(ARG_MIN, ARG_MAX),
+        });
+    }
+    let (rf, rd, rdx, _) = rf_rd_rdx_counted(x, y, z);
+    Ok((rf, rd, rdx))
+}
+
+fn check_args(x: f64, y: f64, z: f64) -> Result<(), ElasticaError> {
+    let range = Range::closed(ARG_MIN, ARG_MAX);
+    for (name, v) in [("x", x), ("y", y), ("z", z)] {
+        if !(range.contains(v) || (v == 0.0 && name != "z")) {
+            return Err(ElasticaError::OutOfRange {
+                name,
+                value: v,
+                range,
+            });
+        }
+    }
+    if x == 0.0 && y == 0.0 {
+        return Err(ElasticaError::OutOfRange {
+            name: "y (with x = 0)",
+            value: y,
+            range,
+        });
+    }
+    Ok(())
+}
+
+/// [`rf_rd`] unchecked, with the number of duplications: `(R_F, R_D, duplications)`. Inputs
+/// outside the domain give NaN after at most [`MAX_DUPLICATIONS`] steps (never a hang).
 #[inline]
-pub fn rf_rd(x: f64, y: f64, z: f64) -> (f64, f64) {
-    debug_assert!(x >= 0.0 && y >= 0.0 && z > 0.0);
+pub(crate) fn rf_rd_counted(x: f64, y: f64, z: f64) -> (f64, f64, u32) {
     let d = duplicate::<false>(x, y, z, TOL);
     (
-        rf_series(d.x, d.y, d.z),
-        3.0 * d.sum_z + d.fac * rd_series(d.x, d.y, d.z),
+        rf_series(d.x, d.y, d.z) + d.fail,
+        3.0 * d.sum_z + d.fac * rd_series(d.x, d.y, d.z) + d.fail,
+        d.n,
     )
 }
 
-/// `R_F(x, y, z)`, `R_D(x, y, z)` and `R_D(y, z, x)` from one duplication loop.
-///
-/// The third value (R_D with `x` distinguished) gives the partial derivative
-/// `dR_F/dx = -R_D(y, z, x) / 6`. Preconditions: all arguments `> 0`.
+/// [`rf_rd_rdx`] unchecked, with the number of duplications (NaN outside the domain).
 #[inline]
-pub fn rf_rd_rdx(x: f64, y: f64, z: f64) -> (f64, f64, f64) {
-    debug_assert!(x > 0.0 && y >= 0.0 && z > 0.0);
+pub(crate) fn rf_rd_rdx_counted(x: f64, y: f64, z: f64) -> (f64, f64, f64, u32) {
     let d = duplicate::<true>(x, y, z, TOL);
     (
-        rf_series(d.x, d.y, d.z),
+        rf_series(d.x, d.y, d.z) + d.fail,
         3.0 * d.sum_z + d.fac * rd_series(d.x, d.y, d.z),
-        3.0 * d.sum_x + d.fac * rd_series(d.y, d.z, d.x),
+        3.0 * d.sum_x + d.fac * rd_series(d.y, d.z, d.x) + d.fail,
+        d.n,
     )
 }
 
 /// The duplicated triple, the factor `4^-n` and the R_D partial sums (z and, with `WITH_X`,
-/// x distinguished).
+/// x distinguished); `n` steps; `fail` is 0, or NaN if the bound was reached unconverged.
 struct Duplicated {
     x: f64,
     y: f64,
@@ -50,14 +120,18 @@ struct Duplicated {
     fac: f64,
     sum_z: f64,
     sum_x: f64,
+    n: u32,
+    fail: f64,
 }
 
-/// Carlson's duplication `t -> (t + lambda) / 4` until [`converged`] at relative `tol`.
+/// Carlson's duplication `t -> (t + lambda) / 4` until [`converged`] at relative `tol`, at
+/// most [`MAX_DUPLICATIONS`] times (see there for why that always suffices in the domain).
 #[inline(always)]
 fn duplicate<const WITH_X: bool>(mut x: f64, mut y: f64, mut z: f64, tol: f64) -> Duplicated {
     let (mut sum_z, mut sum_x) = (0.0, 0.0);
     let mut fac = 1.0;
-    loop {
+    let mut n = 0;
+    while n < MAX_DUPLICATIONS {
         let (sx, sy, sz) = (sqrt(x), sqrt(y), sqrt(z));
         let lam = sx * (sy + sz) + sy * sz;
         sum_z += fac / (sz * (z + lam));
@@ -68,6 +142,7 @@ fn duplicate<const WITH_X: bool>(mut x: f64, mut y: f64, mut z: f64, tol: f64) -
         x = 0.25 * (x + lam);
         y = 0.25 * (y + lam);
         z = 0.25 * (z + lam);
+        n += 1;
         if converged(x, y, z, tol) {
             return Duplicated {
                 x,
@@ -76,8 +151,21 @@ fn duplicate<const WITH_X: bool>(mut x: f64, mut y: f64, mut z: f64, tol: f64) -
                 fac,
                 sum_z,
                 sum_x,
+                n,
+                fail: 0.0,
             };
         }
+    }
+    // Outside the domain (NaN, two zero arguments, a negative one): the bound is reached.
+    Duplicated {
+        x,
+        y,
+        z,
+        fac,
+        sum_z,
+        sum_x,
+        n,
+        fail: f64::NAN,
     }
 }
 
@@ -145,6 +233,14 @@ fn rd_series(x: f64, y: f64, z: f64) -> f64 {
 mod tests {
     use super::*;
 
+    fn rf_rd(x: f64, y: f64, z: f64) -> (f64, f64) {
+        super::rf_rd(x, y, z).unwrap()
+    }
+
+    fn rf_rd_rdx(x: f64, y: f64, z: f64) -> (f64, f64, f64) {
+        super::rf_rd_rdx(x, y, z).unwrap()
+    }
+
     // Published values (14 digits) from Carlson (1995), Sec. 3 and 4 test tables.
     #[test]
     fn carlson_published_values() {
@@ -179,6 +275,44 @@ mod tests {
         let fd = (rf_rd(x + h, y, z).0 - rf_rd(x - h, y, z).0) / (2.0 * h);
         assert!((fd + rdx / 6.0).abs() < 1e-9, "{fd} {rdx}");
         assert!((rf - rf_rd(x, y, z).0).abs() < 1e-16);
+    }
+
+    /// The bound of `MAX_DUPLICATIONS` (argued at its definition) holds with room on the
+    /// extreme triples the argument names, and bad arguments are named errors.
+    #[test]
+    fn duplications_stay_within_the_bound() {
+        let tiny = f64::from_bits(1); // smallest subnormal
+        let cases = [
+            (0.0, ARG_MAX, tiny),
+            (0.0, tiny, ARG_MAX),
+            (tiny, ARG_MAX, ARG_MAX),
+            (0.0, 1.0, 1e-300),
+            (1e-300, 1e-300, 1.0),
+            (0.0, 2.0, 1.0),
+            (1.0, 1.0, 1.0),
+        ];
+        let mut worst = 0;
+        for (x, y, z) in cases {
+            let (rf, rd, n) = rf_rd_counted(x, y, z);
+            assert!(rf.is_finite() && rf > 0.0, "{x} {y} {z}: {rf}");
+            assert!(!rd.is_nan(), "{x} {y} {z}: {rd}");
+            worst = worst.max(n);
+        }
+        assert!(worst <= 13, "{worst}");
+        // Outside the domain: NaN within the bound, never a hang; the checked API names it.
+        for (x, y, z) in [(0.0, 0.0, 1.0), (f64::NAN, 1.0, 1.0), (-1.0, 1.0, 1.0)] {
+            let (rf, _, n) = rf_rd_counted(x, y, z);
+            assert!(
+                rf.is_nan() && n <= MAX_DUPLICATIONS,
+                "{x} {y} {z}: {rf} {n}"
+            );
+            assert!(super::rf_rd(x, y, z).is_err());
+        }
+        let e = super::rf_rd(1.0, 1.0, 0.0).unwrap_err();
+        assert_eq!(
+            std::format!("{e}"),
+            "z = 0 is outside the allowed range [1e-300, 1e300]"
+        );
     }
 }
 

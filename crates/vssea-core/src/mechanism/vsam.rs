@@ -7,7 +7,7 @@
 //!   positive `q`; it acts on the link as `-tau_s` and on the gear as `+tau_s`.
 //! - Kinematics: a roller at radius `r` turned by `q` moves `Y = r sin q` across its leaf (the
 //!   radial part `r (1 - cos q)` slides along the roller's axis and does no work). By virtual
-//!   work `tau dq = n F_Y dY`, so `tau = n F_Y r cos q` (settles MODEL_NOTES point 3).
+//!   work `tau dq = n F_Y dY`, so `tau = n F_Y r cos q`.
 //! - Axial force: the frictionless contact force is normal to the bent leaf, so each roller is
 //!   pushed toward the free end by `F_n sin(phi_c)`; the ball screw turns the total axial force
 //!   `F_ax` into `eta F_ax` on motor 2 (virtual work, `F dx_r = tau dq_m2`), not `r F_ax` as Eq. 10
@@ -15,8 +15,8 @@
 //!   rollers, `-eta F_ax`: the `tau_s^dis` of Eq. 1.
 
 use crate::config::ActuatorConfig;
-use crate::error::{ConfigError, ElasticaError};
-use crate::mechanism::elastica::{contact_state, roller_u_max};
+use crate::error::{ConfigError, ElasticaError, Range};
+use crate::mechanism::elastica::{contact_state_steps, roller_u_max, CONTACT_MAX_STEPS};
 use libm::{cos, sin, tan};
 
 /// Why a large-deflection point is outside the mechanism's safe working range.
@@ -76,6 +76,10 @@ pub struct LdmPoint {
     /// Whether the point is inside the safe working range, and if not, why.
     pub validity: Validity,
 }
+
+/// The most Carlson duplication steps of one [`Vsam::safe_deflection`] call: 125 model
+/// evaluations of at most [`CONTACT_MAX_STEPS`] each.
+pub const SAFE_DEFLECTION_MAX_STEPS: u32 = 125 * CONTACT_MAX_STEPS;
 
 /// The mechanism, with the constants of a validated [`ActuatorConfig`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -161,39 +165,49 @@ impl Vsam {
 
     /// The large deflection model at roller position `x_r` (m) and deflection `q` (rad).
     ///
-    /// Fails if `|q| >= pi/2` or if the leaf cannot hold the roller's lateral offset on the
-    /// primary branch (`r sin|q| / x_r >= roller_u_max()`).
+    /// Fails if `|q| >= pi/2`, if `x_r` is not on the leaf (`[leaf.thickness, leaf.length]`:
+    /// closer to the clamp than the leaf is thick the slender-beam model does not hold), or if
+    /// the leaf cannot hold the roller's lateral offset on the primary branch
+    /// (`r sin|q| / x_r >= roller_u_max()`).
     pub fn ldm(&self, x_r: f64, q: f64) -> Result<LdmPoint, ElasticaError> {
+        self.ldm_steps(x_r, q, &mut 0)
+    }
+
+    /// [`ldm`](Self::ldm), adding to `steps` the Carlson duplication steps of its contact
+    /// solve (at most [`CONTACT_MAX_STEPS`]).
+    pub fn ldm_steps(&self, x_r: f64, q: f64, steps: &mut u32) -> Result<LdmPoint, ElasticaError> {
         let half_pi = core::f64::consts::FRAC_PI_2;
-        if !(q.is_finite() && q.abs() < half_pi) {
+        let q_range = Range::open(-half_pi, half_pi);
+        if !q_range.contains(q) {
             return Err(ElasticaError::OutOfRange {
                 name: "q",
                 value: q,
-                min: -half_pi,
-                max: half_pi,
+                range: q_range,
             });
         }
-        if !(x_r.is_finite() && x_r > 0.0) {
+        // The roller must sit on the leaf, a slender beam between it and the clamp.
+        let leaf = &self.config.leaf;
+        let x_range = Range::closed(leaf.thickness, leaf.length);
+        if !x_range.contains(x_r) {
             return Err(ElasticaError::OutOfRange {
                 name: "x_r",
                 value: x_r,
-                min: 0.0,
-                max: f64::INFINITY,
+                range: x_range,
             });
         }
         let (n, ei, r) = (self.n, self.ei, self.r);
         let sign = if q < 0.0 { -1.0 } else { 1.0 };
         let (sq, cq) = (sin(q.abs()), cos(q));
         let u = r * sq / x_r;
-        if u >= roller_u_max() {
+        let u_range = Range::closed_open(0.0, roller_u_max());
+        if !u_range.contains(u) {
             return Err(ElasticaError::OutOfRange {
                 name: "r sin|q| / x_r",
                 value: u,
-                min: 0.0,
-                max: roller_u_max(),
+                range: u_range,
             });
         }
-        let st = contact_state(u)?;
+        let st = contact_state_steps(u, steps)?;
         let (x2, x3) = (x_r * x_r, x_r * x_r * x_r);
         let f_y = ei / x2 * st.lateral;
         let torque = sign * n * r * cq * f_y;
@@ -232,18 +246,26 @@ impl Vsam {
     }
 
     /// The largest deflection `q_safe` (rad) such that every `|q| <= q_safe` is valid at `x_r`,
-    /// capped at the deflection hard stop, and the limit that binds there.
+    /// capped at the deflection hard stop, and the limit that binds there. A roller position
+    /// where the model fails (not finite, `<= 0`) has no safe deflection: `(0, PastTorquePeak)`.
     pub fn safe_deflection(&self, x_r: f64) -> (f64, Validity) {
+        self.safe_deflection_steps(x_r, &mut 0)
+    }
+
+    /// [`safe_deflection`](Self::safe_deflection), adding to `steps` the Carlson duplication
+    /// steps spent: at most [`SAFE_DEFLECTION_MAX_STEPS`] (a fixed scan of 64 points, then 60
+    /// bisections: 125 model evaluations at most).
+    pub fn safe_deflection_steps(&self, x_r: f64, steps: &mut u32) -> (f64, Validity) {
         let cap = self.config.vsam.deflection_limit;
-        let bad = |q: f64| match self.ldm(x_r, q) {
+        let mut bad = |q: f64| match self.ldm_steps(x_r, q, steps) {
             Ok(p) => p.validity,
             Err(_) => Validity::PastTorquePeak,
         };
         // Each limit is crossed once on the primary branch; scan coarsely, then bisect.
-        let steps = 64;
+        let n_scan = 64;
         let mut lo = 0.0;
-        for i in 1..=steps {
-            let q = cap * i as f64 / steps as f64;
+        for i in 1..=n_scan {
+            let q = cap * i as f64 / n_scan as f64;
             let v = bad(q);
             if v != Validity::Valid {
                 let mut hi = q;
