@@ -321,16 +321,27 @@ impl ActuatorConfig {
         }
     }
 
-    /// Check every value against its allowed range and the cross-field constraints.
+    /// Check every value against its allowed range and the cross-field constraints (the first
+    /// error; [`for_each_error`](Self::for_each_error) gives them all).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        for f in FIELDS {
-            let value = f.get(self);
-            if !(value.is_finite() && value >= f.min && value <= f.max) {
-                return Err(ConfigError::OutOfRange {
-                    field: f.name,
+        let mut first = None;
+        self.for_each_error(|e| {
+            first.get_or_insert(e);
+        });
+        first.map_or(Ok(()), Err)
+    }
+
+    /// Call `f` with every error of the configuration: each field outside its range, then each
+    /// violated cross-field constraint (no allocation).
+    pub fn for_each_error(&self, mut f: impl FnMut(ConfigError)) {
+        for fd in FIELDS {
+            let value = fd.get(self);
+            if !(value.is_finite() && value >= fd.min && value <= fd.max) {
+                f(ConfigError::OutOfRange {
+                    field: fd.name,
                     value,
-                    min: f.min,
-                    max: f.max,
+                    min: fd.min,
+                    max: fd.max,
                 });
             }
         }
@@ -341,8 +352,8 @@ impl ActuatorConfig {
             other,
             bound,
         };
-        if self.rollers.min >= self.rollers.max {
-            return Err(rel(
+        if !(self.rollers.min < self.rollers.max) {
+            f(rel(
                 "rollers.min",
                 self.rollers.min,
                 "<",
@@ -350,8 +361,8 @@ impl ActuatorConfig {
                 self.rollers.max,
             ));
         }
-        if self.rollers.max >= self.leaf.length {
-            return Err(rel(
+        if !(self.rollers.max < self.leaf.length) {
+            f(rel(
                 "rollers.max",
                 self.rollers.max,
                 "<",
@@ -359,8 +370,8 @@ impl ActuatorConfig {
                 self.leaf.length,
             ));
         }
-        if self.leaf.thickness >= self.leaf.width {
-            return Err(rel(
+        if !(self.leaf.thickness < self.leaf.width) {
+            f(rel(
                 "leaf.thickness",
                 self.leaf.thickness,
                 "<",
@@ -368,17 +379,20 @@ impl ActuatorConfig {
                 self.leaf.width,
             ));
         }
-        for (field, m) in [
-            ("motor1.current_continuous", &self.motor1),
-            ("motor2.current_continuous", &self.motor2),
+        for (field, other, m) in [
+            (
+                "motor1.current_continuous",
+                "motor1.current_peak",
+                &self.motor1,
+            ),
+            (
+                "motor2.current_continuous",
+                "motor2.current_peak",
+                &self.motor2,
+            ),
         ] {
-            if m.current_continuous > m.current_peak {
-                let other = if field.starts_with("motor1") {
-                    "motor1.current_peak"
-                } else {
-                    "motor2.current_peak"
-                };
-                return Err(rel(
+            if !(m.current_continuous <= m.current_peak) {
+                f(rel(
                     field,
                     m.current_continuous,
                     "<=",
@@ -387,7 +401,6 @@ impl ActuatorConfig {
                 ));
             }
         }
-        Ok(())
     }
 
     /// The value of the field `name` (dotted, as in [`FIELDS`]).
@@ -445,15 +458,35 @@ impl ActuatorConfig {
     }
 }
 
-/// Reading or writing a configuration file.
+/// Reading a configuration file or document failed.
 #[cfg(feature = "std")]
 #[derive(Debug)]
 pub enum ConfigFileError {
     /// The file could not be read or written.
-    Io(std::io::Error),
-    /// The TOML is malformed or has unknown or mistyped fields (the parser's message).
-    Parse(std::string::String),
-    /// The values parsed but do not validate.
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The operating system's error.
+        error: std::io::Error,
+    },
+    /// The file is not UTF-8 text: the position of its first invalid byte.
+    NotUtf8 {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Line of the first invalid byte (1-based).
+        line: usize,
+        /// Column (1-based, in characters).
+        column: usize,
+    },
+    /// The TOML is malformed, or has unknown, missing, mistyped or out-of-range values, or
+    /// values that contradict each other: every issue found, in file order.
+    Toml {
+        /// The file (`None` for a document given as text).
+        path: Option<std::path::PathBuf>,
+        /// The issues, each with its key, line and column.
+        issues: std::vec::Vec<crate::diag::TomlIssue>,
+    },
+    /// The values parsed but do not validate (a configuration built in code).
     Invalid(ConfigError),
 }
 
@@ -461,8 +494,35 @@ pub enum ConfigFileError {
 impl core::fmt::Display for ConfigFileError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            ConfigFileError::Io(e) => write!(f, "cannot access configuration file: {e}"),
-            ConfigFileError::Parse(m) => write!(f, "invalid configuration TOML: {m}"),
+            ConfigFileError::Io { path, error } => {
+                write!(
+                    f,
+                    "cannot access configuration file {}: {error}",
+                    path.display()
+                )
+            }
+            ConfigFileError::NotUtf8 { path, line, column } => write!(
+                f,
+                "configuration file {} is not UTF-8 text (invalid byte at line {line}, column \
+                 {column})",
+                path.display()
+            ),
+            ConfigFileError::Toml { path, issues } => {
+                let n = issues.len();
+                match path {
+                    Some(p) => write!(f, "invalid configuration file {}", p.display())?,
+                    None => write!(f, "invalid configuration TOML")?,
+                }
+                if n == 1 {
+                    write!(f, ": {}", issues[0])
+                } else {
+                    write!(f, " ({n} errors):")?;
+                    for i in issues {
+                        write!(f, "\n  {i}")?;
+                    }
+                    Ok(())
+                }
+            }
             ConfigFileError::Invalid(e) => write!(f, "{e}"),
         }
     }
@@ -471,15 +531,169 @@ impl core::fmt::Display for ConfigFileError {
 #[cfg(feature = "std")]
 impl std::error::Error for ConfigFileError {}
 
+/// The tables of the configuration file, in schema order.
+#[cfg(feature = "std")]
+const SECTIONS: [&str; 9] = [
+    "leaf",
+    "vsam",
+    "rollers",
+    "ball_screw",
+    "motor1",
+    "gear",
+    "link",
+    "motor2",
+    "encoders",
+];
+
 #[cfg(feature = "std")]
 impl ActuatorConfig {
     /// Parse and validate a TOML document. Every field is required and unknown fields are
     /// rejected: no value is ever silently defaulted (write a full file with `to_toml_string`).
+    /// Every problem is reported at once, each with its key, line and column: syntax errors,
+    /// unknown tables and keys, missing keys, values of the wrong type or out of range, and
+    /// cross-field constraints.
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigFileError> {
-        let cfg: ActuatorConfig =
-            toml::from_str(text).map_err(|e| ConfigFileError::Parse(e.message().into()))?;
-        cfg.validate().map_err(ConfigFileError::Invalid)?;
-        Ok(cfg)
+        Self::parse_toml(text).map_err(|issues| ConfigFileError::Toml { path: None, issues })
+    }
+
+    fn parse_toml(text: &str) -> Result<Self, std::vec::Vec<crate::diag::TomlIssue>> {
+        use crate::diag::TomlIssue;
+        use std::format;
+        use toml::de::{DeTable, DeValue};
+        let (doc, errors) = DeTable::parse_recoverable(text);
+        if !errors.is_empty() {
+            return Err(errors
+                .iter()
+                .map(|e| TomlIssue::from_toml(text, e))
+                .collect());
+        }
+        let mut issues = std::vec::Vec::new();
+        let issue = |offset: usize, key: &str, message: std::string::String| {
+            TomlIssue::at(text, offset, Some(key.into()), message)
+        };
+        let doc = doc.get_ref();
+        // Unknown or malformed tables and keys.
+        for (k, v) in doc.iter() {
+            let name: &str = k.get_ref();
+            let Some(section) = SECTIONS.iter().find(|s| **s == name) else {
+                issues.push(issue(
+                    k.span().start,
+                    name,
+                    format!(
+                        "unknown table `{name}`, expected one of {}",
+                        SECTIONS.join(", ")
+                    ),
+                ));
+                continue;
+            };
+            let Some(t) = v.get_ref().as_table() else {
+                issues.push(issue(
+                    k.span().start,
+                    name,
+                    format!(
+                        "`{name}` must be a table ([{name}]), not a {}",
+                        v.get_ref().type_str()
+                    ),
+                ));
+                continue;
+            };
+            for (k2, _) in t.iter() {
+                let full = format!("{section}.{}", k2.get_ref());
+                if !FIELDS.iter().any(|f| f.name == full) {
+                    let known: std::vec::Vec<&str> = FIELDS
+                        .iter()
+                        .filter_map(|f| {
+                            f.name
+                                .strip_prefix(section)
+                                .and_then(|n| n.strip_prefix('.'))
+                        })
+                        .collect();
+                    issues.push(issue(
+                        k2.span().start,
+                        &full,
+                        format!("unknown key `{full}`, expected one of {}", known.join(", ")),
+                    ));
+                }
+            }
+        }
+        // Every field: present, of the right type, in range.
+        let mut cfg = ActuatorConfig::paper_prototype();
+        let mut spans: std::vec::Vec<(&'static str, usize)> = std::vec::Vec::new();
+        for f in FIELDS {
+            let (section, key) = f.name.split_once('.').unwrap_or((f.name, ""));
+            let range = format!("[{}, {}]", f.min, f.max);
+            let kind = if f.integer {
+                "a whole number"
+            } else {
+                "a number"
+            };
+            let table = doc.iter().find(|(k, _)| k.get_ref() == section);
+            let Some((tk, tv)) = table else {
+                issues.push(TomlIssue {
+                    key: Some(f.name.into()),
+                    line: 1,
+                    column: 1,
+                    message: format!(
+                        "missing key `{}` ({kind}, {}, in {range}): the table [{section}] is missing",
+                        f.name, f.unit
+                    ),
+                });
+                continue;
+            };
+            let Some(t) = tv.get_ref().as_table() else {
+                continue;
+            };
+            let Some((_, v)) = t.iter().find(|(k, _)| k.get_ref() == key) else {
+                issues.push(issue(
+                    tk.span().start,
+                    f.name,
+                    format!("missing key `{}` ({kind}, {}, in {range})", f.name, f.unit),
+                ));
+                continue;
+            };
+            let at = v.span().start;
+            let value = match v.get_ref() {
+                DeValue::Integer(i) => i64::from_str_radix(i.as_str(), i.radix())
+                    .ok()
+                    .map(|x| x as f64),
+                DeValue::Float(x) if !f.integer => x.as_str().parse::<f64>().ok(),
+                _ => None,
+            };
+            let Some(value) = value else {
+                let raw = text.get(v.span()).unwrap_or("").trim();
+                issues.push(issue(
+                    at,
+                    f.name,
+                    format!(
+                        "{} = {raw}: expected {kind} ({}) in {range}, found {}",
+                        f.name,
+                        f.unit,
+                        v.get_ref().type_str()
+                    ),
+                ));
+                continue;
+            };
+            spans.push((f.name, at));
+            if let Err(e) = cfg.set(f.name, value) {
+                issues.push(issue(at, f.name, format!("{e}")));
+            }
+        }
+        if issues.is_empty() {
+            cfg.for_each_error(|e| {
+                let field = match e {
+                    ConfigError::OutOfRange { field, .. }
+                    | ConfigError::Inconsistent { field, .. } => field,
+                };
+                let at = spans.iter().find(|(n, _)| *n == field).map_or(0, |s| s.1);
+                issues.push(issue(at, field, format!("{e}")));
+            });
+        }
+        if issues.is_empty() {
+            Ok(cfg)
+        } else {
+            issues.sort_by_key(|i| (i.line, i.column));
+            Err(issues)
+        }
     }
 
     /// The configuration as a TOML document (every field written; round-trips exactly).
@@ -487,15 +701,30 @@ impl ActuatorConfig {
         toml::to_string(self).expect("a config of plain numbers always serializes")
     }
 
-    /// Read and validate a TOML file.
+    /// Read and validate a TOML file: I/O errors and every problem of the text name the file.
     pub fn from_toml_file(path: &std::path::Path) -> Result<Self, ConfigFileError> {
-        let text = std::fs::read_to_string(path).map_err(ConfigFileError::Io)?;
-        Self::from_toml_str(&text)
+        let bytes = std::fs::read(path).map_err(|error| ConfigFileError::Io {
+            path: path.to_path_buf(),
+            error,
+        })?;
+        let text =
+            crate::diag::utf8(&bytes).map_err(|(line, column)| ConfigFileError::NotUtf8 {
+                path: path.to_path_buf(),
+                line,
+                column,
+            })?;
+        Self::parse_toml(text).map_err(|issues| ConfigFileError::Toml {
+            path: Some(path.to_path_buf()),
+            issues,
+        })
     }
 
     /// Write the configuration to a TOML file.
     pub fn to_toml_file(&self, path: &std::path::Path) -> Result<(), ConfigFileError> {
-        std::fs::write(path, self.to_toml_string()).map_err(ConfigFileError::Io)
+        std::fs::write(path, self.to_toml_string()).map_err(|error| ConfigFileError::Io {
+            path: path.to_path_buf(),
+            error,
+        })
     }
 }
 
@@ -562,6 +791,73 @@ mod tests {
         let c = ActuatorConfig::paper_prototype();
         let text = c.to_toml_string();
         assert_eq!(ActuatorConfig::from_toml_str(&text).unwrap(), c);
+    }
+
+    /// Every problem of a file at once, each with its key, line and column: a wrong type, a
+    /// missing key, an out-of-range value, an unknown key, a syntax error.
+    #[test]
+    fn toml_errors_name_key_line_and_column_all_at_once() {
+        let full = ActuatorConfig::paper_prototype().to_toml_string();
+        let line_of = |t: &str, pat: &str| t.lines().position(|l| l.starts_with(pat)).unwrap() + 1;
+        let bad = full
+            .replacen("thickness = 0.0015", "thickness = \"abc\"", 1)
+            .replacen("ratio = 100.0", "ratio = 0.5", 1);
+        // motor1.inertia is the first `inertia` line: drop it.
+        let k = bad.find("inertia =").unwrap();
+        let end = k + bad[k..].find('\n').unwrap() + 1;
+        let bad = std::format!("{}{}", &bad[..k], &bad[end..]);
+        let e = ActuatorConfig::from_toml_str(&bad).unwrap_err();
+        let ConfigFileError::Toml { issues, .. } = &e else {
+            panic!("{e}")
+        };
+        let msg = std::format!("{e}");
+        assert_eq!(issues.len(), 3, "{msg}");
+        let thick = &issues
+            .iter()
+            .find(|i| i.key.as_deref() == Some("leaf.thickness"))
+            .unwrap();
+        assert_eq!(
+            (thick.line, thick.column),
+            (line_of(&bad, "thickness"), 13),
+            "{msg}"
+        );
+        assert!(
+            thick
+                .message
+                .contains("expected a number (m) in [0.000001, 0.1], found string"),
+            "{msg}"
+        );
+        let missing = issues
+            .iter()
+            .find(|i| i.key.as_deref() == Some("motor1.inertia"))
+            .unwrap();
+        assert!(
+            missing.message.contains("missing key `motor1.inertia`"),
+            "{msg}"
+        );
+        assert_eq!(missing.line, line_of(&bad, "[motor1]"), "{msg}");
+        let ratio = issues
+            .iter()
+            .find(|i| i.key.as_deref() == Some("gear.ratio"))
+            .unwrap();
+        assert!(ratio
+            .message
+            .contains("gear.ratio = 0.5 is outside the allowed range [1, 100000]"));
+        assert_eq!(ratio.line, line_of(&bad, "ratio"));
+        // Syntax errors: line and column.
+        let e = ActuatorConfig::from_toml_str("[leaf\ncount = 8\n").unwrap_err();
+        let ConfigFileError::Toml { issues, .. } = &e else {
+            panic!("{e}")
+        };
+        assert_eq!((issues[0].line, issues[0].column), (1, 6), "{e}");
+        // Cross-field constraints, with the position of the field.
+        let bad = full.replacen("max = 0.08989", "max = 0.02", 1);
+        let e = std::format!("{}", ActuatorConfig::from_toml_str(&bad).unwrap_err());
+        assert!(
+            e.contains("(rollers.max): rollers.max = 0.02 must be > rollers.min")
+                || e.contains("rollers.min = 0.02493 must be < rollers.max = 0.02"),
+            "{e}"
+        );
     }
 
     #[test]

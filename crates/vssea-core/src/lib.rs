@@ -28,6 +28,8 @@ extern crate std;
 
 pub mod config;
 pub mod control;
+#[cfg(feature = "std")]
+pub mod diag;
 pub mod error;
 pub mod fault;
 pub mod link;

@@ -10,7 +10,12 @@
 //!   misspelt, garbage inserted): an out-of-range value names its field, a parse error has a
 //!   message (the device loader also the line, column and key).
 //!
-//! About 5 s in a debug build.
+//! - `TorqueMap::from_bytes` on a valid map file with mutations, damaged and re-sealed with a
+//!   valid CRC (so that the header, grid, configuration and table checks are reached): a
+//!   named `MapError`, or a map that is valid (every value finite, safe deflections within the
+//!   hard stop) and round-trips to the same bytes.
+//!
+//! Every case count is fixed: bounded in time in the default tests (about 10 s in a debug build).
 
 use proptest::prelude::*;
 use vssea_core::config::ConfigFileError;
@@ -231,8 +236,22 @@ fn check_actuator(text: &str) {
                 | ConfigFileError::Invalid(vssea_core::ConfigError::Inconsistent {
                     field, ..
                 }) => assert!(msg.contains(field), "{msg}"),
-                ConfigFileError::Parse(m) => assert!(!m.is_empty()),
-                ConfigFileError::Io(_) => panic!("no I/O here"),
+                ConfigFileError::Toml { issues, .. } => {
+                    assert!(!issues.is_empty());
+                    for i in &issues {
+                        assert!(
+                            !i.message.is_empty() && i.line >= 1 && i.column >= 1,
+                            "{msg}"
+                        );
+                        assert!(
+                            msg.contains(&format!("line {}, column {}", i.line, i.column)),
+                            "{msg}"
+                        );
+                    }
+                }
+                ConfigFileError::NotUtf8 { .. } | ConfigFileError::Io { .. } => {
+                    panic!("no I/O here")
+                }
             }
         }
     }
@@ -281,6 +300,168 @@ proptest! {
     fn device_loader_on_mutated_documents(edits in proptest::collection::vec(toml_edit(), 1..4)) {
         check_device(&mutate(&device_toml(), &edits));
     }
+}
+
+fn map_bytes() -> &'static [u8] {
+    static BYTES: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    BYTES.get_or_init(|| {
+        let opts = vssea_core::map::BuildOptions {
+            nx: 4,
+            nq: 4,
+            q_max: None,
+        };
+        vssea_core::map::TorqueMap::build(&ActuatorConfig::paper_prototype(), opts)
+            .unwrap()
+            .to_bytes()
+    })
+}
+
+/// Re-seal a map file: the CRC of everything before the last four bytes.
+fn reseal_map(b: &mut [u8]) {
+    if b.len() >= 20 {
+        let end = b.len() - 4;
+        let crc = crc32fast::hash(&b[..end]);
+        b[end..].copy_from_slice(&crc.to_le_bytes());
+    }
+}
+
+#[derive(Clone, Debug)]
+enum MapEdit {
+    /// Change byte `i` (of the whole file) to `b`.
+    Byte(usize, u8),
+    /// Replace the f64 at payload slot `i` by `v`.
+    Value(usize, f64),
+    /// Replace a header substring: the first occurrence of `from` by `to`.
+    Header(&'static str, String),
+    Truncate(usize),
+}
+
+fn map_edit() -> impl Strategy<Value = MapEdit> {
+    let header_keys = prop_oneof![
+        Just("thickness = "),
+        Just("nx = "),
+        Just("x_min = "),
+        Just("q_max = "),
+        Just("version = "),
+        Just("count = "),
+        Just("deflection_limit = "),
+    ];
+    prop_oneof![
+        3 => (0usize..20000, any::<u8>()).prop_map(|(i, b)| MapEdit::Byte(i, b)),
+        3 => (0usize..250, prop_oneof![any::<f64>(), Just(-0.1), Just(f64::NAN), Just(1e300)])
+            .prop_map(|(i, v)| MapEdit::Value(i, v)),
+        2 => (header_keys, value()).prop_map(|(k, v)| MapEdit::Header(k, v)),
+        1 => (0usize..20000).prop_map(MapEdit::Truncate),
+    ]
+}
+
+fn apply_map(b: &mut Vec<u8>, e: &MapEdit) {
+    let n = b.len();
+    let h = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
+    if 16 + h + 4 > n && matches!(e, MapEdit::Value(..) | MapEdit::Header(..)) {
+        return; // an earlier edit broke the header length: only byte edits make sense now
+    }
+    match e {
+        MapEdit::Byte(i, v) => b[i % n] = *v,
+        MapEdit::Value(i, v) => {
+            let slots = (n.saturating_sub(20 + h)) / 8;
+            if slots > 0 {
+                let at = 16 + h + 8 * (i % slots);
+                b[at..at + 8].copy_from_slice(&v.to_le_bytes());
+            }
+        }
+        MapEdit::Header(key, v) => {
+            let text = String::from_utf8_lossy(&b[16..16 + h]).into_owned();
+            if let Some(k) = text.find(key) {
+                let start = k + key.len();
+                let end = start + text[start..].find('\n').unwrap_or(0);
+                let new = format!("{}{}{}", &text[..start], v, &text[end..]);
+                let mut out = b[..12].to_vec();
+                out.extend_from_slice(&(new.len() as u32).to_le_bytes());
+                out.extend_from_slice(new.as_bytes());
+                out.extend_from_slice(&b[16 + h..]);
+                *b = out;
+            }
+        }
+        MapEdit::Truncate(i) => b.truncate(i % (n + 1)),
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(1500))]
+
+    #[test]
+    fn mutated_map_files_never_panic(edits in proptest::collection::vec(map_edit(), 1..4), sealed in any::<bool>()) {
+        use vssea_core::map::TorqueMap;
+        let original = map_bytes();
+        let mut b = original.to_vec();
+        for e in &edits {
+            if b.len() < 16 {
+                break;
+            }
+            apply_map(&mut b, e);
+        }
+        if sealed {
+            reseal_map(&mut b);
+        }
+        match TorqueMap::from_bytes(&b, None) {
+            Ok(m) => {
+                // Accepted: valid by every check, and the same bytes back.
+                m.config().validate().unwrap();
+                let lim = m.config().vsam.deflection_limit;
+                let v = m.view();
+                for i in 0..m.grid().nx {
+                    let s = v.safe_deflection(m.grid().x(i));
+                    prop_assert!((0.0..=lim).contains(&s), "{s}");
+                }
+                prop_assert_eq!(m.to_bytes(), b);
+            }
+            Err(e) => {
+                let msg = e.to_string();
+                prop_assert!(msg.len() > 15, "{msg}");
+            }
+        }
+    }
+}
+
+/// A map file with a valid checksum around an invalid configuration is a `MapError` naming the
+/// stored configuration, and a re-sealed negative safe deflection is refused (not loaded).
+#[test]
+fn resealed_damage_inside_a_valid_crc_is_refused() {
+    use vssea_core::map::TorqueMap;
+    use vssea_core::MapError;
+    let mut b = map_bytes().to_vec();
+    apply_map(&mut b, &MapEdit::Header("thickness = ", "-1.0".into()));
+    reseal_map(&mut b);
+    let e = TorqueMap::from_bytes(&b, None).unwrap_err();
+    assert!(matches!(e, MapError::EmbeddedConfig(_)), "{e:?}");
+    assert!(
+        e.to_string()
+            .contains("stored in the torque map file is invalid: leaf.thickness = -1"),
+        "{e}"
+    );
+    // The last nx values of the payload are the safe deflections.
+    let mut b = map_bytes().to_vec();
+    let at = b.len() - 4 - 8;
+    b[at..at + 8].copy_from_slice(&(-0.1f64).to_le_bytes());
+    reseal_map(&mut b);
+    let e = TorqueMap::from_bytes(&b, None).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            MapError::TableValue {
+                table: "safe_deflection",
+                index: 3,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert!(
+        e.to_string()
+            .contains("safe_deflection[3] = -0.1 is outside the allowed range [0, 0.436"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! The core's PID (`vssea_core::control::Pid`) as a Python class: for scripting a loop by hand
-//! and for timing the PID update alone against other libraries (issue 6). No logic here.
+//! and for timing the PID update alone against other libraries. No logic here.
 
-use crate::{Error, R};
+use crate::errors::{Error, R};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use vssea_core::control::profile::Sample;

@@ -8,7 +8,8 @@
 //! `DeviceStatus` bits); a command payload is `currents` (2 floats, wire A) and `flags` (int,
 //! `CommandFlags` bits; bit 0 enables).
 
-use crate::{ActuatorConfig, Error, TorqueMap, VsseaError, R};
+use crate::errors::{DeviceConfigError, Error, VsseaError, R};
+use crate::{ActuatorConfig, TorqueMap};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyOSError, PyRuntimeError, PyTypeError};
@@ -1453,23 +1454,6 @@ fn calibrate_device<'py>(
 
 // ---------------------------------------------------------------------------------------------
 // Device configuration (`vssea_core::link::device::DeviceConfig`)
-
-create_exception!(
-    _core,
-    DeviceConfigError,
-    crate::ConfigError,
-    "A device configuration file or value was rejected: the message names the field with its \
-value and allowed range, or the line, column and key of a TOML error."
-);
-
-impl From<CoreDeviceConfigError> for Error {
-    fn from(e: CoreDeviceConfigError) -> Self {
-        match e {
-            CoreDeviceConfigError::Io { .. } => Error(PyOSError::new_err(e.to_string())),
-            other => Error(DeviceConfigError::new_err(other.to_string())),
-        }
-    }
-}
 
 /// `value` (plain Python data) as JSON text; errors name the section.
 fn json_text(value: &Bound<'_, PyAny>, section: &str) -> R<String> {

@@ -1,94 +1,26 @@
-//! `vssea._core`: PyO3 bindings of `vssea-core`. No logic lives here (STYLE habit 7): each
+//! `vssea._core`: PyO3 bindings of `vssea-core`. No logic lives here: each
 //! function converts its arguments, calls one core function with the GIL released where the
 //! work is long, and converts back. Arrays cross as contiguous 1-D float64 views; broadcasting
 //! of scalars and shapes happens in the Python layer (`python/vssea/_arrays.py`).
 
 mod control;
 mod device;
+mod errors;
 mod sim;
 
 use numpy::{PyArray1, PyReadonlyArray1};
-use pyo3::create_exception;
-use pyo3::exceptions::{PyOSError, PyValueError};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use vssea_core::config::{ConfigFileError, FIELDS};
-use vssea_core::map::{BuildOptions, TorqueMap as CoreMap};
+use vssea_core::config::FIELDS;
+use vssea_core::map::{check_nodes, BuildOptions, TorqueMap as CoreMap};
 use vssea_core::mechanism::elastica::{self, RollerContact, TipLoad};
 use vssea_core::mechanism::vsam::{LdmPoint, Validity, Vsam as CoreVsam};
-use vssea_core::{
-    ActuatorConfig as CoreConfig, ConfigError as CoreConfigError,
-    ElasticaError as CoreElasticaError, MapError as CoreMapError,
-};
+use vssea_core::ActuatorConfig as CoreConfig;
 
-create_exception!(
-    _core,
-    VsseaError,
-    PyValueError,
-    "Base class of every vssea error."
-);
-create_exception!(
-    _core,
-    ConfigError,
-    VsseaError,
-    "A configuration value is out of range or inconsistent."
-);
-create_exception!(
-    _core,
-    MapError,
-    VsseaError,
-    "A torque map could not be built, read or queried."
-);
-create_exception!(
-    _core,
-    ElasticaError,
-    VsseaError,
-    "A bad argument to an elastica or mechanism solve."
-);
+use errors::elastica_at as at;
+pub(crate) use errors::{ConfigError, Error, MapError, R};
 
-/// Newtype mapping core errors to Python exceptions (polars' pattern, STYLE habit 9).
-struct Error(PyErr);
-
-impl From<Error> for PyErr {
-    fn from(e: Error) -> PyErr {
-        e.0
-    }
-}
-impl From<CoreConfigError> for Error {
-    fn from(e: CoreConfigError) -> Self {
-        Error(ConfigError::new_err(e.to_string()))
-    }
-}
-impl From<ConfigFileError> for Error {
-    fn from(e: ConfigFileError) -> Self {
-        match e {
-            ConfigFileError::Io(io) => Error(PyOSError::new_err(io.to_string())),
-            other => Error(ConfigError::new_err(other.to_string())),
-        }
-    }
-}
-impl From<CoreMapError> for Error {
-    fn from(e: CoreMapError) -> Self {
-        match e {
-            CoreMapError::Io(kind) => {
-                Error(PyOSError::new_err(format!("torque map I/O error: {kind}")))
-            }
-            CoreMapError::Config(c) => c.into(),
-            other => Error(MapError::new_err(other.to_string())),
-        }
-    }
-}
-/// An error at element `i` of a batch: the message names the element.
-fn at(i: usize, len: usize, e: CoreElasticaError) -> Error {
-    let msg = if len == 1 {
-        e.to_string()
-    } else {
-        format!("at element {i}: {e}")
-    };
-    Error(ElasticaError::new_err(msg))
-}
-
-type R<T> = Result<T, Error>;
 type Arr<'py> = Bound<'py, PyArray1<f64>>;
 
 fn slice<'a>(name: &str, a: &'a PyReadonlyArray1<'_, f64>) -> R<&'a [f64]> {
@@ -160,26 +92,43 @@ impl ActuatorConfig {
             .collect()
     }
 
-    /// The value of a dotted field name (`cfg["leaf.thickness"]`).
-    fn __getitem__(&self, name: &str) -> PyResult<f64> {
-        self.0.get(name).ok_or_else(|| {
-            pyo3::exceptions::PyKeyError::new_err(format!("no configuration field {name:?}"))
-        })
+    /// The value of a dotted field name (`cfg["leaf.thickness"]`); `ConfigError` naming the
+    /// key for a name that is not a field.
+    fn __getitem__(&self, name: &Bound<'_, PyAny>) -> R<f64> {
+        let key = field_name(name)?;
+        self.0.get(&key).ok_or_else(|| no_field(&key))
     }
 
-    /// A copy with the given `{dotted name: value}` changes, validated.
-    fn replace(&self, changes: &Bound<'_, PyDict>) -> PyResult<Self> {
+    /// A copy with the given `{dotted name: value}` changes, validated. Every error is a
+    /// `ConfigError` naming the field: an unknown name, a value that is not a number, out of
+    /// range or not whole for a count, or a cross-field constraint.
+    fn replace(&self, changes: &Bound<'_, PyDict>) -> R<Self> {
         let mut c = self.0;
         for (k, v) in changes.iter() {
-            let name: String = k.extract()?;
-            let value: f64 = v.extract()?;
-            if !c.set(&name, value).map_err(Error::from)? {
-                return Err(ConfigError::new_err(format!(
-                    "no configuration field {name:?}"
-                )));
-            }
+            let name = field_name(&k)?;
+            let Some(f) = FIELDS.iter().find(|f| f.name == name) else {
+                return Err(no_field(&name));
+            };
+            let value: f64 = v.extract().map_err(|_| {
+                let kind = if f.integer {
+                    "a whole number"
+                } else {
+                    "a number"
+                };
+                Error(ConfigError::new_err(format!(
+                    "{name} = {}: expected {kind} ({}) in [{}, {}], got {}",
+                    repr(&v),
+                    f.unit,
+                    f.min,
+                    f.max,
+                    v.get_type()
+                        .name()
+                        .map_or_else(|_| "?".into(), |n| n.to_string())
+                )))
+            })?;
+            c.set(&name, value)?;
         }
-        c.validate().map_err(Error::from)?;
+        c.validate()?;
         Ok(ActuatorConfig(c))
     }
 
@@ -218,6 +167,47 @@ impl ActuatorConfig {
             FIELDS.len()
         )
     }
+}
+
+/// A field name given from Python (a `str`), or the `ConfigError` saying it is not one.
+fn field_name(k: &Bound<'_, PyAny>) -> R<String> {
+    k.extract().map_err(|_| {
+        Error(ConfigError::new_err(format!(
+            "configuration field names are dotted strings such as \"leaf.thickness\", got {}",
+            repr(k)
+        )))
+    })
+}
+
+/// The error for a name that is not a field, listing the fields.
+fn no_field(name: &str) -> Error {
+    let names: Vec<&str> = FIELDS.iter().map(|f| f.name).collect();
+    Error(ConfigError::new_err(format!(
+        "no configuration field {name:?}; the fields are {}",
+        names.join(", ")
+    )))
+}
+
+/// `repr(v)` for a message (`?` if even that fails).
+fn repr(v: &Bound<'_, PyAny>) -> String {
+    v.repr().map_or_else(|_| "?".into(), |r| r.to_string())
+}
+
+/// A grid size from Python: any int or float is passed to the core's check (which names it
+/// with the allowed range); anything else is a `MapError` naming it.
+fn nodes(name: &'static str, v: &Bound<'_, PyAny>) -> R<usize> {
+    let value = match v.extract::<i64>() {
+        Ok(i) => i as f64,
+        Err(_) => v.extract::<f64>().map_err(|_| {
+            Error(MapError::new_err(format!(
+                "{name} = {}: expected a whole number of grid nodes in [{}, {}]",
+                repr(v),
+                vssea_core::map::NODES.0,
+                vssea_core::map::NODES.1
+            )))
+        })?,
+    };
+    Ok(check_nodes(name, value)?)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -482,14 +472,27 @@ struct TorqueMap(CoreMap);
 impl TorqueMap {
     /// Tabulate the LDM of `config` on `nx` roller positions x `nq` deflections in `[0, q_max]`.
     #[staticmethod]
-    #[pyo3(signature = (config, nx=256, nq=256, q_max=None))]
+    #[pyo3(signature = (config, nx=None, nq=None, q_max=None))]
     fn build(
         py: Python<'_>,
         config: &ActuatorConfig,
-        nx: usize,
-        nq: usize,
-        q_max: Option<f64>,
+        nx: Option<&Bound<'_, PyAny>>,
+        nq: Option<&Bound<'_, PyAny>>,
+        q_max: Option<&Bound<'_, PyAny>>,
     ) -> R<Self> {
+        let d = BuildOptions::default();
+        let nx = nx.map_or(Ok(d.nx), |v| nodes("nx", v))?;
+        let nq = nq.map_or(Ok(d.nq), |v| nodes("nq", v))?;
+        let q_max = match q_max {
+            Some(v) if !v.is_none() => Some(v.extract::<f64>().map_err(|_| {
+                Error(MapError::new_err(format!(
+                    "q_max = {}: expected a deflection in rad in (0, {})",
+                    repr(v),
+                    vssea_core::map::Q_MAX_LIMIT
+                )))
+            })?),
+            _ => None,
+        };
         let c = config.0;
         Ok(TorqueMap(py.detach(|| {
             CoreMap::build(&c, BuildOptions { nx, nq, q_max })
@@ -625,12 +628,8 @@ impl TorqueMap {
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    let py = m.py();
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add("VsseaError", py.get_type::<VsseaError>())?;
-    m.add("ConfigError", py.get_type::<ConfigError>())?;
-    m.add("MapError", py.get_type::<MapError>())?;
-    m.add("ElasticaError", py.get_type::<ElasticaError>())?;
+    errors::register(m)?;
     m.add("LDM_FIELDS", LDM_FIELDS.to_vec())?;
     m.add_class::<ActuatorConfig>()?;
     m.add_class::<Vsam>()?;

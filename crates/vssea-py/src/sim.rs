@@ -3,50 +3,16 @@
 //! out. The loop runs in `vssea_core::sim::run_into` with the GIL released; nothing here
 //! computes anything.
 
-use crate::{ActuatorConfig, Error, MapError, TorqueMap, VsseaError, R};
+use crate::errors::{Error, R};
+use crate::{ActuatorConfig, TorqueMap};
 use numpy::{PyArray2, PyArrayMethods};
-use pyo3::create_exception;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use vssea_core::fault::SetupError;
 use vssea_core::sim::spec::{fault_names, ScenarioSpec, FAULT_NAMES, MAX_TICKS};
 use vssea_core::sim::{run_into, CHANNELS};
 
-create_exception!(
-    _core,
-    ScenarioError,
-    VsseaError,
-    "A scenario is malformed or one of its values is out of range."
-);
-
-impl From<SetupError> for Error {
-    fn from(e: SetupError) -> Self {
-        match e {
-            SetupError::Config(c) => c.into(),
-            SetupError::MapConfigMismatch => Error(MapError::new_err(e.to_string())),
-            other => Error(ScenarioError::new_err(other.to_string())),
-        }
-    }
-}
-
-/// A spec that does not parse: serde's message, plus the text where it stopped (the
-/// message gives only a line and column).
-fn spec_error(text: &str, e: serde_json::Error) -> Error {
-    let line = text.lines().nth(e.line().saturating_sub(1)).unwrap_or("");
-    let end = line
-        .char_indices()
-        .nth(e.column())
-        .map_or(line.len(), |(i, _)| i);
-    let start = line[..end]
-        .char_indices()
-        .rev()
-        .nth(40)
-        .map_or(0, |(i, _)| i);
-    Error(ScenarioError::new_err(format!(
-        "invalid scenario: {e} (near `{}`)",
-        &line[start..end]
-    )))
-}
+pub(crate) use crate::errors::ScenarioError;
 
 /// Run the scenario `spec` (JSON) on `config`; `map` (a `TorqueMap` built from `config`) is
 /// needed for the map spring model. Returns `(recording, summary)`: the recording is a
@@ -60,7 +26,7 @@ fn run_scenario<'py>(
     map: Option<PyRef<'py, TorqueMap>>,
     spec: &str,
 ) -> R<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
-    let parsed: ScenarioSpec = serde_json::from_str(spec).map_err(|e| spec_error(spec, e))?;
+    let parsed = ScenarioSpec::from_json(spec)?;
     let cfg = config.0;
     let core_map = map.as_deref().map(|m| &m.0);
     if core_map.is_some_and(|m| *m.config() != cfg) {
@@ -103,8 +69,6 @@ fn run_scenario<'py>(
 /// Register the scenario runner, `ScenarioError`, `CHANNELS` (`(name, unit, description)`
 /// in row order), `FAULT_NAMES` (`(name, bit)`) and `MAX_TICKS` on the module.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    let py = m.py();
-    m.add("ScenarioError", py.get_type::<ScenarioError>())?;
     m.add("CHANNELS", CHANNELS.to_vec())?;
     m.add(
         "FAULT_NAMES",

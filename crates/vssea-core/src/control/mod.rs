@@ -396,6 +396,25 @@ impl ActuatorController {
         Ok(())
     }
 
+    /// The roller positions a roller-position reference may ask for, `(min, max)`, m: the
+    /// travel widened by [`ROLLER_MARGIN`] at each end. The loop holds the rollers that margin
+    /// inside the end stops, so a reference at an end stop (or up to the margin beyond it, the
+    /// paper's round 985 Nm/rad for this prototype's 984.6) is held at the margin, and one
+    /// further out is refused when a scenario is set up.
+    pub fn roller_reach(&self) -> (f64, f64) {
+        (
+            self.x_min - 2.0 * ROLLER_MARGIN,
+            self.x_max + 2.0 * ROLLER_MARGIN,
+        )
+    }
+
+    /// The stiffness references the loop accepts, `(softest, stiffest)`, Nm/rad: those whose
+    /// roller position is within [`roller_reach`](Self::roller_reach).
+    pub fn stiffness_reach(&self) -> (f64, f64) {
+        let (x0, x1) = self.roller_reach();
+        (self.k_coef / (x1 * x1 * x1), self.k_coef / (x0 * x0 * x0))
+    }
+
     /// The roller position (m) and its rate for a stiffness reference (Nm/rad, Nm/(rad s)),
     /// clamped to the travel less [`ROLLER_MARGIN`].
     #[inline]

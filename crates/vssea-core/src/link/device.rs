@@ -31,6 +31,7 @@
 
 use crate::config::{ActuatorConfig, ConfigFileError};
 use crate::control::calibrate::HomingOptions;
+use crate::diag::{key_at, line_col};
 use crate::fault::{check, SetupError};
 use crate::link::protocol::Calibration;
 use crate::realtime::safety::SafetyLimits;
@@ -207,37 +208,6 @@ impl From<SetupError> for DeviceConfigError {
     fn from(e: SetupError) -> Self {
         DeviceConfigError::Invalid(e)
     }
-}
-
-/// 1-based line and column of byte `offset` in `text`.
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let before = text.get(..offset.min(text.len())).unwrap_or(text);
-    let line = before.matches('\n').count() + 1;
-    let column = before.chars().rev().take_while(|&c| c != '\n').count() + 1;
-    (line, column)
-}
-
-/// The dotted key defined on the line of byte `offset`: the last `[table]` header above it
-/// and the key before the line's `=`.
-fn key_at(text: &str, offset: usize) -> Option<String> {
-    let offset = offset.min(text.len());
-    let start = text.get(..offset)?.rfind('\n').map_or(0, |i| i + 1);
-    let line = text.get(start..)?.lines().next()?;
-    let key = line.split_once('=')?.0.trim();
-    if key.is_empty() || key.starts_with('[') {
-        return None;
-    }
-    let table = text
-        .get(..start)?
-        .lines()
-        .rev()
-        .map(str::trim)
-        .find(|l| l.starts_with('[') && l.ends_with(']'))
-        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim());
-    Some(match table {
-        Some(t) => std::format!("{t}.{key}"),
-        None => key.into(),
-    })
 }
 
 impl DeviceConfig {

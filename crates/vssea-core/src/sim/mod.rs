@@ -199,9 +199,39 @@ pub(crate) fn setup<'a>(
     sc.load.validate("scenario.load")?;
     check("scenario.initial.gear", sc.initial.gear, -1e9, 1e9)?;
     check("scenario.initial.link", sc.initial.link, -1e9, 1e9)?;
+    let ticks = sc.ticks();
+    for (name, p) in [
+        ("scenario.reference", &sc.reference),
+        ("scenario.stiffness", &sc.stiffness),
+        ("scenario.load", &sc.load),
+    ] {
+        // One sample per tick: samples past the run would be read by nobody.
+        if let Profile::Samples(v) = p {
+            if v.len() > ticks.max(1) {
+                return Err(SetupError::OutOfRange {
+                    name,
+                    value: v.len() as f64,
+                    min: 0.0,
+                    max: ticks.max(1) as f64,
+                });
+            }
+        }
+    }
     let mut plant = Plant::new(config, map, &sc.plant, sc.wall, sc.dt, sc.substeps)?;
     let sensors = SensorModel::new(config, &sc.sensors, sc.dt)?;
     let ctl = ActuatorController::new(config, &sc.controller, sc.dt)?;
+    // A motor-2 reference the rollers cannot reach is refused, not silently clamped.
+    let (lo, hi) = sc.stiffness.range(ticks as u64, sc.dt);
+    let reach = match sc.controller.motor2_mode {
+        Motor2Mode::Off => None,
+        Motor2Mode::Stiffness => Some(ctl.stiffness_reach()),
+        Motor2Mode::Roller => Some(ctl.roller_reach()),
+    };
+    if let Some((min, max)) = reach {
+        for value in [lo, hi] {
+            check("scenario.stiffness", value, min, max)?;
+        }
+    }
     let x0 = match sc.initial.roller {
         Some(x) => check(
             "scenario.initial.roller",

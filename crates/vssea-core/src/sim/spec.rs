@@ -555,7 +555,43 @@ fn apply_pid(
     }
 }
 
+/// A scenario spec that does not parse: the path of the field as the user wrote it
+/// (`mode`, `load.kind`, `gains.kp`, `stiffness.values[3]`) and what is wrong with it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SpecError {
+    /// Dotted path of the field (empty for the document itself).
+    pub path: std::string::String,
+    /// What is wrong (serde's message, without positions in the JSON text).
+    pub message: std::string::String,
+}
+
+impl fmt::Display for SpecError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.path.is_empty() || self.path == "." {
+            write!(f, "invalid scenario: {}", self.message)
+        } else {
+            write!(f, "{}: {}", self.path, self.message)
+        }
+    }
+}
+
+impl std::error::Error for SpecError {}
+
 impl ScenarioSpec {
+    /// Parse a spec from JSON text. Errors name the field by its path, never a position in
+    /// the JSON text (which a caller building the spec from data never wrote).
+    pub fn from_json(text: &str) -> Result<Self, SpecError> {
+        let de = &mut serde_json::Deserializer::from_str(text);
+        serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = std::format!("{}", e.path());
+            let inner = e.into_inner();
+            let full = std::format!("{inner}");
+            let suffix = std::format!(" at line {} column {}", inner.line(), inner.column());
+            let message = full.strip_suffix(&suffix).unwrap_or(&full).into();
+            SpecError { path, message }
+        })
+    }
+
     /// Whether the spring model is the torque map (and so needs one).
     pub fn needs_map(&self) -> bool {
         matches!(self.spring.unwrap_or(SpringSpec::Map), SpringSpec::Map)
@@ -693,8 +729,27 @@ fn opt_num<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
     Option::<Num>::deserialize(d).map(|o| o.map(|n| n.0))
 }
 
+/// Samples, at most [`MAX_TICKS`] of them: a longer list is refused while it is read, so
+/// that a runaway profile never costs more than the longest recording's memory.
 fn nums<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
-    Vec::<Num>::deserialize(d).map(|v| v.into_iter().map(|n| n.0).collect())
+    struct V;
+    impl<'de> Visitor<'de> for V {
+        type Value = Vec<f64>;
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            write!(f, "a list of at most {MAX_TICKS} numbers")
+        }
+        fn visit_seq<A: de::SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<f64>, A::Error> {
+            let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 16));
+            while let Some(Num(v)) = seq.next_element()? {
+                if out.len() == MAX_TICKS {
+                    return Err(de::Error::invalid_length(MAX_TICKS + 1, &self));
+                }
+                out.push(v);
+            }
+            Ok(out)
+        }
+    }
+    d.deserialize_seq(V)
 }
 
 #[cfg(test)]
@@ -705,8 +760,8 @@ mod tests {
     use std::format;
     use std::string::ToString;
 
-    fn parse(text: &str) -> Result<ScenarioSpec, serde_json::Error> {
-        serde_json::from_str(text)
+    fn parse(text: &str) -> Result<ScenarioSpec, SpecError> {
+        ScenarioSpec::from_json(text)
     }
 
     #[test]
@@ -827,6 +882,19 @@ mod tests {
         );
         assert!(msg(r#"{"mode": "gear_position"}"#).contains("missing field `duration`"));
         assert!(msg(r#"{"mode": "position", "duration": 1}"#).contains("unknown variant"));
+        // The field's path, never a position in the JSON text.
+        let m = msg(r#"{"mode": "link_positon", "duration": 1}"#);
+        assert!(
+            m.starts_with("mode: unknown variant `link_positon`, expected one of"),
+            "{m}"
+        );
+        assert!(!m.contains("line") && !m.contains("column"), "{m}");
+        let m = msg(r#"{"mode": "off", "duration": 1, "gains": {"kp": 1, "ki": "x", "kd": 0}}"#);
+        assert!(m.starts_with("gains.ki: "), "{m}");
+        let m = msg(
+            r#"{"mode": "off", "duration": 1, "stiffness": {"kind": "samples", "values": [1, "a"]}}"#,
+        );
+        assert!(m.starts_with("stiffness: "), "{m}");
         assert!(msg(
             r#"{"mode": "off", "duration": 1, "load": {"kind": "step", "time": 1, "afterr": 2}}"#
         )
