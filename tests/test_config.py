@@ -29,7 +29,7 @@ def test_error_names_field_value_and_range(config):
         config.replace({"rollers.max": 0.2})
     with pytest.raises(vssea.ConfigError, match="no configuration field"):
         config.replace({"leaf.colour": 1.0})
-    with pytest.raises(KeyError):
+    with pytest.raises(vssea.ConfigError, match='no configuration field "nope"'):
         config["nope"]
 
 
@@ -41,9 +41,9 @@ def test_toml_file_round_trip(tmp_path, config):
     with pytest.raises(vssea.ConfigError, match=r"gear\.ratio = 0\.5"):
         vssea.ActuatorConfig.from_toml(p)
     p.write_text("[leaf]\ncount = 8\n")
-    with pytest.raises(vssea.ConfigError, match="missing field"):
+    with pytest.raises(vssea.ConfigError, match="missing key `leaf.length`"):
         vssea.ActuatorConfig.from_toml(p)
-    with pytest.raises(OSError):
+    with pytest.raises(FileNotFoundError):
         vssea.ActuatorConfig.from_toml(tmp_path / "absent.toml")
 
 

@@ -5,9 +5,26 @@ from __future__ import annotations
 import numpy as np
 
 
-def flat(*args: object) -> tuple[tuple[int, ...], bool, list[np.ndarray]]:
-    """Broadcast the arguments together and return (shape, all_scalar, contiguous 1-D float64 copies)."""
-    arrays = np.broadcast_arrays(*[np.asarray(a, dtype=np.float64) for a in args])
+def flat(
+    *args: object, names: tuple[str, ...] = (), error: type[Exception] = ValueError
+) -> tuple[tuple[int, ...], bool, list[np.ndarray]]:
+    """Broadcast the arguments together and return (shape, all_scalar, contiguous 1-D float64 copies).
+
+    An argument that is not a number or an array of numbers, or shapes that do not broadcast, raise
+    ``error`` naming the argument (``names[i]`` for argument ``i``).
+    """
+    converted = []
+    for i, a in enumerate(args):
+        try:
+            converted.append(np.asarray(a, dtype=np.float64))
+        except (TypeError, ValueError) as e:
+            name = names[i] if i < len(names) else f"argument {i}"
+            raise error(f"{name} = {a!r}: expected a number or an array of numbers ({e})") from None
+    try:
+        arrays = np.broadcast_arrays(*converted)
+    except ValueError:
+        shapes = ", ".join(f"{names[i] if i < len(names) else i}: {c.shape}" for i, c in enumerate(converted))
+        raise error(f"the arguments' shapes do not broadcast together ({shapes})") from None
     shape = arrays[0].shape
     scalar = all(np.ndim(a) == 0 for a in args)
     return shape, scalar, [np.ascontiguousarray(a.reshape(-1)) for a in arrays]

@@ -53,14 +53,19 @@ def tip_load(alpha, beta=0.0) -> TipLoad:
     ``F_y = F cos(beta)``, ``F_x = -F sin(beta)`` (``beta > 0`` pushes back toward the clamp).
     Primary (non-inflected) branch; ``0 <= alpha <= 1e4``, ``|beta| < pi/2``.
     """
-    shape, scalar, (a, b) = flat(alpha, beta)
+    shape, scalar, (a, b) = flat(alpha, beta, names=("alpha", "beta"), error=_core.ElasticaError)
     out = _core.tip_load(a, b)
     return TipLoad(*(shaped(o, shape, scalar) for o in out))
 
 
 def load_for_deflection(y, beta=0.0):
-    """The ``alpha`` whose :func:`tip_load` has lateral tip deflection ``y / L = y``."""
-    shape, scalar, (yy, b) = flat(y, beta)
+    """The smallest ``alpha`` in ``[0, 1e4]`` whose :func:`tip_load` has lateral tip deflection ``y / L = y``.
+
+    ``y`` grows with the load up to a peak (falling after it for ``beta`` beyond about 0.5), so the
+    allowed range is ``[0, y_max(beta)]``: 0.9941 at ``beta = 0``; beyond it ``ElasticaError`` says
+    what ``y_max`` is.
+    """
+    shape, scalar, (yy, b) = flat(y, beta, names=("y", "beta"), error=_core.ElasticaError)
     return shaped(_core.load_for_deflection(yy, b), shape, scalar)
 
 
@@ -69,6 +74,6 @@ def roller_contact(y_over_x) -> RollerContact:
 
     The contact force is normal to the bent leaf. ``0 <= y_over_x < ROLLER_U_MAX`` (about 1.669).
     """
-    shape, scalar, (u,) = flat(y_over_x)
+    shape, scalar, (u,) = flat(y_over_x, names=("y_over_x",), error=_core.ElasticaError)
     out = _core.roller_contact(u)
     return RollerContact(*(shaped(o, shape, scalar) for o in out))

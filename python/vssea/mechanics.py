@@ -95,7 +95,7 @@ class Vsam:
         return self._raw.stiffness_range()
 
     def _sdm(self, x_r, q, k: int):
-        shape, scalar, (x, qq) = flat(x_r, q)
+        shape, scalar, (x, qq) = flat(x_r, q, names=("x_r", "q"), error=_core.ElasticaError)
         return shaped(self._raw.sdm(x, qq)[k], shape, scalar)
 
     def sdm_torque(self, x_r, q):
@@ -116,12 +116,12 @@ class Vsam:
 
     def sdm_motor2_torque_eq11(self, x_r, q):
         """Eq. 11 exactly as written (lever r), Nm: for comparison with the paper's Fig. 8."""
-        shape, scalar, (x, qq) = flat(x_r, q)
+        shape, scalar, (x, qq) = flat(x_r, q, names=("x_r", "q"), error=_core.ElasticaError)
         return shaped(self._raw.sdm_motor2_torque_eq11(x, qq), shape, scalar)
 
     def ldm(self, x_r, q) -> LdmResult:
         """Large deflection model at roller position ``x_r`` (m) and deflection ``q`` (rad)."""
-        shape, scalar, (x, qq) = flat(x_r, q)
+        shape, scalar, (x, qq) = flat(x_r, q, names=("x_r", "q"), error=_core.ElasticaError)
         fields, codes = self._raw.ldm(x, qq)
         values = {k: shaped(v, shape, scalar) for k, v in fields.items()}
         valid = shaped(codes == 0, shape, scalar)
@@ -130,13 +130,13 @@ class Vsam:
 
     def safe_deflection(self, x_r):
         """Largest ``q_safe`` (rad) with every ``|q| <= q_safe`` valid, capped at the hard stop."""
-        shape, scalar, (x,) = flat(x_r)
+        shape, scalar, (x,) = flat(x_r, names=("x_r",), error=_core.ElasticaError)
         q, _ = self._raw.safe_deflection(x)
         return shaped(q, shape, scalar)
 
     def safe_deflection_reason(self, x_r):
         """The limit that binds at :meth:`safe_deflection` (``"valid"``: the hard stop)."""
-        shape, scalar, (x,) = flat(x_r)
+        shape, scalar, (x,) = flat(x_r, names=("x_r",), error=_core.ElasticaError)
         _, codes = self._raw.safe_deflection(x)
         return shaped(_reasons(codes), shape, scalar)
 
@@ -182,7 +182,7 @@ class TorqueMap:
 
     def lookup(self, x_r, q) -> Lookup:
         """Torque, stiffness and motor-2 torque at ``(x_r, q)``, with the out-of-grid count."""
-        shape, scalar, (x, qq) = flat(x_r, q)
+        shape, scalar, (x, qq) = flat(x_r, q, names=("x_r", "q"), error=_core.MapError)
         t, k, m, outside = self._raw.lookup(x, qq)
         return Lookup(shaped(t, shape, scalar), shaped(k, shape, scalar), shaped(m, shape, scalar), outside)
 
@@ -200,12 +200,12 @@ class TorqueMap:
 
     def energy(self, x_r, q):
         """Elastic energy stored in the leaves, J."""
-        shape, scalar, (x, qq) = flat(x_r, q)
+        shape, scalar, (x, qq) = flat(x_r, q, names=("x_r", "q"), error=_core.MapError)
         return shaped(self._raw.energy(x, qq), shape, scalar)
 
     def zero_deflection_stiffness(self, x_r):
         """Stiffness at q = 0, Nm/rad."""
-        shape, scalar, (x,) = flat(x_r)
+        shape, scalar, (x,) = flat(x_r, names=("x_r",), error=_core.MapError)
         return shaped(self._raw.zero_deflection_stiffness(x), shape, scalar)
 
     def roller_for_stiffness(self, k):
@@ -213,7 +213,7 @@ class TorqueMap:
 
         Raises :class:`~vssea.MapError` for ``k`` outside the map's stiffness range.
         """
-        shape, scalar, (kk,) = flat(k)
+        shape, scalar, (kk,) = flat(k, names=("k",), error=_core.MapError)
         lo = float(self._raw.zero_deflection_stiffness(np.array([self.grid["x_max"]]))[0])
         hi = float(self._raw.zero_deflection_stiffness(np.array([self.grid["x_min"]]))[0])
         # Round-off tolerance at the ends (the bounds come from the tabulated nodes).
@@ -225,5 +225,5 @@ class TorqueMap:
 
     def safe_deflection(self, x_r):
         """Safe deflection at ``x_r`` (rad), interpolated between the tabulated roller positions."""
-        shape, scalar, (x,) = flat(x_r)
+        shape, scalar, (x,) = flat(x_r, names=("x_r",), error=_core.MapError)
         return shaped(self._raw.safe_deflection(x), shape, scalar)

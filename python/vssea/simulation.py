@@ -175,6 +175,28 @@ class SimResult:
         return self.channels[name][(t >= start) & (t < end)]
 
 
+def _check_samples(spec: Mapping) -> None:
+    """Refuse a samples profile longer than the run before it is encoded (one sample per tick;
+    the core refuses the same, but a long list would first cost its copy into JSON)."""
+    try:
+        duration, dt = float(spec.get("duration")), float(spec.get("dt", 1e-3) or 1e-3)
+    except (TypeError, ValueError):
+        return  # the core names the bad duration or dt
+    n = duration / dt
+    if not (math.isfinite(n) and n >= 0):
+        return
+    ticks = max(int(n + 0.5), 1)
+    for name in ("reference", "stiffness", "load"):
+        p = spec.get(name)
+        if isinstance(p, Mapping) and p.get("kind") == "samples":
+            count = len(p.get("values", ()))
+            if count > ticks:
+                raise ScenarioError(
+                    f"{name}: {count} samples for a run of {ticks} ticks (duration {duration} s / dt {dt} s): "
+                    f"at most one sample per tick; pass the first {ticks}"
+                )
+
+
 def _encode(value, path: str):
     """Plain JSON-able data; non-finite floats as the strings the core accepts."""
     if isinstance(value, bool | str) or value is None:
@@ -350,6 +372,8 @@ class Simulator:
 
     def run_spec(self, spec: Mapping) -> SimResult:
         """Run a scenario spec given as plain data (the JSON form of ``vssea_core::sim::spec::ScenarioSpec``)."""
+        if isinstance(spec, Mapping):
+            _check_samples(spec)
         plain = _encode(spec, "")
         if not isinstance(plain, dict):
             raise ScenarioError(f"a scenario spec is a mapping, got {type(spec).__name__}")

@@ -87,7 +87,7 @@ pub(crate) fn os_error(path: &Path, error: &std::io::Error) -> Error {
     let errno = error.raw_os_error().unwrap_or(0);
     let text = error.to_string();
     let strerror = text.split(" (os error").next().unwrap_or(&text).to_string();
-    let args = (errno, strerror, path.to_path_buf());
+    let args = (errno, strerror, path.to_string_lossy().into_owned());
     Error(match error.kind() {
         K::NotFound => PyFileNotFoundError::new_err(args),
         K::PermissionDenied => PyPermissionError::new_err(args),

@@ -201,9 +201,9 @@ pub(crate) fn setup<'a>(
     check("scenario.initial.link", sc.initial.link, -1e9, 1e9)?;
     let ticks = sc.ticks();
     for (name, p) in [
-        ("scenario.reference", &sc.reference),
-        ("scenario.stiffness", &sc.stiffness),
-        ("scenario.load", &sc.load),
+        ("scenario.reference (number of samples)", &sc.reference),
+        ("scenario.stiffness (number of samples)", &sc.stiffness),
+        ("scenario.load (number of samples)", &sc.load),
     ] {
         // One sample per tick: samples past the run would be read by nobody.
         if let Profile::Samples(v) = p {
