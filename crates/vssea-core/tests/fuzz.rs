@@ -13,7 +13,7 @@
 //! - `TorqueMap::from_bytes` on a valid map file with mutations, damaged and re-sealed with a
 //!   valid CRC (so that the header, grid, configuration and table checks are reached): a
 //!   named `MapError`, or a map that is valid (every value finite, safe deflections within the
-//!   hard stop) and round-trips to the same bytes.
+//!   hard stop) and reads back equal after writing.
 //!
 //! Every case count is fixed: bounded in time in the default tests (about 10 s in a debug build).
 
@@ -414,7 +414,9 @@ proptest! {
                     let s = v.safe_deflection(m.grid().x(i));
                     prop_assert!((0.0..=lim).contains(&s), "{s}");
                 }
-                prop_assert_eq!(m.to_bytes(), b);
+                // The same map back (the header's number formatting may differ from the edit's).
+                let again = TorqueMap::from_bytes(&m.to_bytes(), None).unwrap();
+                prop_assert!(again == m);
             }
             Err(e) => {
                 let msg = e.to_string();

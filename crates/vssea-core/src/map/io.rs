@@ -23,6 +23,8 @@ pub const MAGIC: &[u8; 8] = b"VSSEAMAP";
 /// The format version this build writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
 const CHANNELS: [&str; 3] = ["torque", "axial_force", "energy"];
+/// The node layout of every channel, as the header states it (checked on reading).
+const NODE_LAYOUT: &str = "[f, df/dx_r, df/dq, d2f/dx_r dq], SI units";
 
 #[derive(serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -42,7 +44,7 @@ impl TorqueMap {
         let header = Header {
             format: "vssea torque map".into(),
             version: FORMAT_VERSION,
-            node: "[f, df/dx_r, df/dq, d2f/dx_r dq], SI units".into(),
+            node: NODE_LAYOUT.into(),
             channels: CHANNELS.iter().map(|s| String::from(*s)).collect(),
             grid: self.grid,
             config: self.config,
@@ -116,6 +118,11 @@ impl TorqueMap {
         if header.format != "vssea torque map" || header.version != FORMAT_VERSION {
             return Err(MapError::Header {
                 what: "format name or version in the header",
+            });
+        }
+        if header.node != NODE_LAYOUT {
+            return Err(MapError::Header {
+                what: "node layout must be \"[f, df/dx_r, df/dq, d2f/dx_r dq], SI units\"",
             });
         }
         if header
