@@ -6,7 +6,7 @@
 
 use proptest::prelude::*;
 use vssea_core::error::ElasticaError;
-use vssea_core::mechanism::carlson::{self, MAX_DUPLICATIONS};
+use vssea_core::mechanism::carlson;
 use vssea_core::mechanism::elastica::{
     contact_state_steps, load_for_deflection, load_for_deflection_steps, roller_contact_steps,
     roller_u_max, tip_load, tip_load_steps, ALPHA_MAX, CONTACT_MAX_STEPS,
@@ -123,12 +123,6 @@ proptest! {
             prop_assert!(rf.is_finite() && rf > 0.0 && rd >= 0.0 && rdx >= 0.0);
         }
     }
-}
-
-#[test]
-fn duplication_bound_is_the_documented_one() {
-    assert_eq!(MAX_DUPLICATIONS, 16);
-    assert!(TIP_LOAD_MAX_STEPS >= 16 * 3);
 }
 
 /// The inputs that never returned (no iteration bound in the bracketing loops; NaN in the

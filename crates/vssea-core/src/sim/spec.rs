@@ -15,11 +15,11 @@
 //! field (`scenario.reference`, `pid.kp`, `wall.stiffness`, ...).
 //!
 //! ```
-//! # use vssea_core::{spec::ScenarioSpec, ActuatorConfig};
+//! # use vssea_core::{sim::spec::ScenarioSpec, ActuatorConfig};
 //! let text = r#"{"mode": "gear_position", "duration": 4.5, "spring": "sdm",
 //!                "reference": {"kind": "constant", "value": 1.5707963267948966},
 //!                "load": {"kind": "step", "time": 2.0, "after": 5.0}}"#;
-//! let spec: ScenarioSpec = serde_json::from_str(text).unwrap();
+//! let spec = ScenarioSpec::from_json(text).unwrap();
 //! let cfg = ActuatorConfig::paper_prototype();
 //! let rec = vssea_core::sim::run(&cfg, None, &spec.scenario(&cfg).unwrap()).unwrap();
 //! assert_eq!(rec.ticks, 4500);
