@@ -3,7 +3,8 @@
 //! device (`vssea_core::link::host::UdpHardware`, on the wall or the stepped link clock). Also
 //! [`SimulatedActuator`]: the core's simulated actuator shaped like a Python driver.
 
-use crate::{ActuatorConfig, Error, TorqueMap, R};
+use crate::errors::{Error, R};
+use crate::{ActuatorConfig, TorqueMap};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::{PyOSError, PyTypeError};
 use pyo3::intern;

@@ -2,9 +2,8 @@
 //! and the defaults of its sections (safety limits, calibration, homing), as the core gives
 //! them. No logic: convert, call the core, convert back.
 
-use crate::{ActuatorConfig, Error, R};
-use pyo3::create_exception;
-use pyo3::exceptions::PyOSError;
+use crate::errors::{DeviceConfigError, Error, R};
+use crate::ActuatorConfig;
 use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -39,23 +38,6 @@ fn default_homing(py: Python<'_>) -> R<Bound<'_, PyAny>> {
 
 // ---------------------------------------------------------------------------------------------
 // Device configuration (`vssea_core::link::device::DeviceConfig`)
-
-create_exception!(
-    _core,
-    DeviceConfigError,
-    crate::ConfigError,
-    "A device configuration file or value was rejected: the message names the field with its \
-value and allowed range, or the line, column and key of a TOML error."
-);
-
-impl From<CoreDeviceConfigError> for Error {
-    fn from(e: CoreDeviceConfigError) -> Self {
-        match e {
-            CoreDeviceConfigError::Io { .. } => Error(PyOSError::new_err(e.to_string())),
-            other => Error(DeviceConfigError::new_err(other.to_string())),
-        }
-    }
-}
 
 /// `value` (plain Python data) as JSON text; errors name the section.
 fn json_text(value: &Bound<'_, PyAny>, section: &str) -> R<String> {
@@ -364,11 +346,9 @@ impl PyDeviceConfig {
 
 /// Register the device configuration and the section defaults.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    let py = m.py();
     m.add_function(wrap_pyfunction!(default_limits, m)?)?;
     m.add_function(wrap_pyfunction!(default_calibration, m)?)?;
     m.add_function(wrap_pyfunction!(default_homing, m)?)?;
-    m.add("DeviceConfigError", py.get_type::<DeviceConfigError>())?;
     m.add_class::<PyDeviceConfig>()?;
     Ok(())
 }

@@ -2,7 +2,7 @@
 //! the core overlays on its defaults), link counters and faults (-> / <- dicts), the clock's
 //! and the real-time priority's arguments.
 
-use crate::{Error, R};
+use crate::errors::{Error, R};
 use pyo3::exceptions::PyTypeError;
 use pyo3::intern;
 use pyo3::prelude::*;
@@ -11,14 +11,7 @@ use std::time::Duration;
 use vssea_core::fault::SetupError;
 use vssea_core::link::faults::{FaultCounts, LinkFaults};
 use vssea_core::link::{LinkClock, LinkStats};
-use vssea_core::overlay::OverlayError;
 use vssea_core::realtime::sched;
-
-impl From<OverlayError> for Error {
-    fn from(e: OverlayError) -> Self {
-        Error(crate::sim::ScenarioError::new_err(e.to_string()))
-    }
-}
 
 fn type_name(v: &Bound<'_, PyAny>) -> String {
     v.get_type()

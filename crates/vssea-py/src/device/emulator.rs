@@ -4,7 +4,8 @@
 //! core's emulator, report its counters.
 
 use super::convert;
-use crate::{ActuatorConfig, Error, TorqueMap, R};
+use crate::errors::{Error, R};
+use crate::{ActuatorConfig, TorqueMap};
 use pyo3::exceptions::{PyOSError, PyRuntimeError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;

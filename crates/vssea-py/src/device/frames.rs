@@ -7,28 +7,14 @@
 //! `status` (int, `DeviceStatus` bits); a command payload is `currents` (2 floats, wire A) and
 //! `flags` (int, `CommandFlags` bits; bit 0 enables); a step payload is `period` (int).
 
-use crate::{Error, VsseaError, R};
-use pyo3::create_exception;
+use crate::errors::{Error, ProtocolError, R};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use vssea_core::link::protocol::{
-    self, CommandFlags, CommandFrame, DeviceStatus, FrameError, Message, MsgType, Payload,
+    self, CommandFlags, CommandFrame, DeviceStatus, Message, MsgType, Payload,
     SensorFrame, MAX_FRAME_LEN,
 };
-
-create_exception!(
-    _core,
-    ProtocolError,
-    VsseaError,
-    "A wire frame could not be encoded or decoded (the message names the field and the reason)."
-);
-
-impl From<FrameError> for Error {
-    fn from(e: FrameError) -> Self {
-        Error(ProtocolError::new_err(e.to_string()))
-    }
-}
 
 fn perr(msg: String) -> Error {
     Error(ProtocolError::new_err(msg))
@@ -179,7 +165,6 @@ fn decode_frame<'py>(py: Python<'py>, data: &[u8]) -> R<Bound<'py, PyDict>> {
 /// Register the frame functions and the protocol's constants.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
-    m.add("ProtocolError", py.get_type::<ProtocolError>())?;
     m.add("PROTOCOL_VERSION", protocol::VERSION)?;
     m.add("FRAME_MAGIC", PyBytes::new(py, &protocol::MAGIC))?;
     m.add("FRAME_HEADER_LEN", protocol::HEADER_LEN)?;

@@ -11,7 +11,7 @@ mod emulator;
 mod frames;
 mod run;
 
-use crate::Error;
+use crate::errors::Error;
 use pyo3::prelude::*;
 
 /// A JSON error from a spec or a section, naming `what`.

@@ -6,9 +6,9 @@
 
 use super::backend::{select, Which};
 use super::convert;
-use crate::{ActuatorConfig, Error, TorqueMap, VsseaError, R};
+use crate::errors::{CalibrationError, Error, R};
+use crate::{ActuatorConfig, TorqueMap};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
-use pyo3::create_exception;
 use pyo3::exceptions::{PyOSError, PyRuntimeError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -32,15 +32,6 @@ use vssea_core::realtime::safety::{SafetyLimits, FAULTS};
 use vssea_core::sim::spec::ScenarioSpec;
 use vssea_core::sim::ScenarioController;
 use vssea_core::ActuatorConfig as CoreConfig;
-
-create_exception!(
-    _core,
-    CalibrationError,
-    VsseaError,
-    "The guided calibration failed. The message is the core's plain-words reason; `.name` is its \
-stable name (`no_motion`, `wrong_direction`, `travel_too_long`, `not_at_rest`, `not_enabled`, \
-`watchdog_tripped`, `device_fault`, `no_readings`, `timeout`, `backend`, `stopped`)."
-);
 
 /// A stop request another thread can raise (`set()`); the manager checks it once per tick.
 #[pyclass(module = "vssea._core", name = "StopFlag", frozen)]
@@ -557,12 +548,10 @@ pub(crate) fn calibrate_device<'py>(
 
 /// Register runs, calibration and the run-log tables.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    let py = m.py();
     m.add("RUN_CHANNELS", RUN_CHANNELS.to_vec())?;
     m.add("SAFETY_FAULTS", FAULTS.to_vec())?;
     m.add_function(wrap_pyfunction!(run_device, m)?)?;
     m.add_function(wrap_pyfunction!(calibrate_device, m)?)?;
     m.add_class::<StopFlag>()?;
-    m.add("CalibrationError", py.get_type::<CalibrationError>())?;
     Ok(())
 }
