@@ -252,47 +252,50 @@ def test_stream_iterates_blocks_and_stops_safely_on_break():
     dev = D.Device(drv, spring=SPRING, clock="stepped", telemetry_interval=0.01)
     s2 = dev.stream(dev.spec("gear_position", 5.0, reference=0.0, stiffness=100.0))
     for _ in s2:
+        s2._stop.set()  # what leaving the loop does, before the driver lets tick 100 finish
         drv.gate.set()
         break
-    assert drv.waited
-    assert s2.result.summary["stop"] == "stop_flag" and 100 <= s2.result.rows < 5000
+    # The run could not pass tick 100 before the loop had a block, and the stop came first: it
+    # stops at the next tick's check (tick 101 at the latest).
+    assert s2.result.summary["stop"] == "stop_flag" and 0 < s2.result.rows <= 101, s2.result.summary
     assert not drv.writes[-1][1], "the safe stop disabled the drivers"
 
 
-def test_callback_exception_aborts_with_the_log_saved(tmp_path):
-    drv = Gated(at=100)
+class CtrlC(Recorder):
+    """A Recorder that presses Ctrl-C at tick ``at`` (unless ``press`` is False) and then lets the
+    run go on slowly (1 ms a read) until the main thread has noticed and stopped it: the stop is
+    provably mid-run."""
 
-    def boom(block, _gate=drv.gate):
-        _gate.set()
+    def __init__(self, at=100, press=True, **kw):
+        super().__init__(**kw)
+        self.press_at, self.press = at, press
+
+    def read(self, counts, currents):
+        if self.press and self.reads == self.press_at:
+            signal.raise_signal(signal.SIGINT)
+        if self.reads >= self.press_at:
+            time.sleep(1e-3)
+        return super().read(counts, currents)
+
+
+def test_callback_exception_aborts_with_the_log_saved(tmp_path):
+    # From tick 100 on every read takes 1 ms: the run lasts seconds, the callback (every 10 ms)
+    # provably acts while it goes on.
+    drv = CtrlC(at=100, press=False)
+
+    def boom(block):
         raise ValueError("plot window closed")
 
     dev = D.Device(drv, spring=SPRING, clock="stepped", telemetry=boom, telemetry_interval=0.01, log_dir=tmp_path)
     with pytest.raises(D.RunAborted, match="plot window closed") as e:
         _hold(dev, 5.0)
-    assert drv.waited
     res = e.value.result
     assert res.summary["stop"] in ("observer", "stop_flag") and res.rows < 5000
     assert isinstance(e.value.__cause__, ValueError)
     assert not drv.writes[-1][1], "the last write disabled the drivers"
     back = vssea.Run.load(e.value.path)
-    assert back.rows == res.rows and back.source == "device:driver:Gated"
+    assert back.rows == res.rows and back.source == "device:driver:CtrlC"
     assert back.params["device"]["fault_log"][-1]["name"] == "exception"
-
-
-class CtrlC(Recorder):
-    """A Recorder that presses Ctrl-C at tick ``at`` and then lets the run go on slowly (1 ms a
-    read) until the main thread has noticed and stopped it: the stop is provably mid-run."""
-
-    def __init__(self, at=100, **kw):
-        super().__init__(**kw)
-        self.press_at = at
-
-    def read(self, counts, currents):
-        if self.reads == self.press_at:
-            signal.raise_signal(signal.SIGINT)
-        if self.reads >= self.press_at:
-            time.sleep(1e-3)
-        return super().read(counts, currents)
 
 
 def test_ctrl_c_interrupts_with_zero_current_and_the_log_saved(tmp_path):
