@@ -187,19 +187,29 @@ def _device(args: argparse.Namespace, cfg, **options):
     from . import device as D
 
     options.update(clock=args.clock, peer_timeout=args.peer_timeout)
+    limits = {}
+    if args.max_missed_reads is not None:
+        limits["max_missed_reads"] = args.max_missed_reads
+    if args.max_overruns is not None:
+        limits["max_consecutive_overruns"] = args.max_overruns
+    link_opts = {"key_file": args.key_file}
+    if args.watchdog_ms is not None:
+        link_opts["watchdog_timeout_us"] = max(1, round(args.watchdog_ms * 1e3))
     if args.device_config:
         dc = D.DeviceConfig.from_toml(args.device_config)
         if args.read_timeout_us is not None:
             link = dc.link
             link["read_timeout_us"] = max(1, round(args.read_timeout_us))
             dc.link = link
+        if limits:
+            dc.limits = {**(dc.limits or {}), **limits}
         if args.device == "sim":
             return D.Device("sim", cfg, device_config=dc, **options)
-        return D.connect(args.device, cfg, dc, **options)
+        return D.connect(args.device, cfg, dc, **link_opts, **options)
     if args.device == "sim":
-        return D.Device("sim", cfg, **options)
+        return D.Device("sim", cfg, limits=limits or None, **options)
     timeout_us = 800 if args.read_timeout_us is None else args.read_timeout_us
-    return D.connect(args.device, cfg, {"link": {"read_timeout_us": timeout_us}}, **options)
+    return D.connect(args.device, cfg, {"link": {"read_timeout_us": timeout_us}, "limits": limits}, **link_opts, **options)
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -320,6 +330,59 @@ def _counts_arg(text: str) -> tuple[int, int, int]:
     return counts
 
 
+def _key(path: str | None) -> str | None:
+    """The shared link key from ``--key-file`` (64 hex digits), or None."""
+    if path is None:
+        return None
+    with open(path) as f:
+        return f.read().strip()
+
+
+def _loopback(host: str) -> bool:
+    import ipaddress
+
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
+def _cmd_device_reset(args: argparse.Namespace) -> int:
+    """``vssea device reset ADDR``: clear a latched watchdog trip and say what was cleared."""
+    from . import protocol as P
+
+    key = _key(args.key_file)
+    with P.Link(args.address, key=key) as link:
+        if args.clock == "stepped":
+            link.command()  # the announce: a disabling zero-current command
+            before = link.step(timeout=args.timeout)
+            link.reset_watchdog()
+            after = link.step(timeout=args.timeout)
+        else:
+            before = link.query(timeout=args.timeout)
+            if before is None:
+                after = None
+            else:
+                link.reset_watchdog()
+                after = link.query(timeout=args.timeout)
+        link.release()
+    if before is None or after is None:
+        print(
+            f"vssea: no answer from {args.address} within {args.timeout:g} s: is it running on the {args.clock} clock, with "
+            "this key? (another host may hold its session: it is free when that host releases it, or after its session "
+            "timeout)",
+            file=sys.stderr,
+        )
+        return 1
+    was = ", ".join(before.status_names) or "none"
+    now = ", ".join(after.status_names) or "none"
+    if "watchdog_tripped" in before.status_names:
+        print(f"{args.address}: cleared a latched watchdog trip (status was: {was}; now: {now})")
+    else:
+        print(f"{args.address}: nothing to clear, the watchdog was not tripped (status: {was}; now: {now})")
+    return 0 if "watchdog_tripped" not in after.status_names else 1
+
+
 def _cmd_emulate(args: argparse.Namespace) -> int:
     import json
     import signal
@@ -335,6 +398,15 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
             except ValueError as e:
                 raise VsseaError(f"{args.spec}: not a JSON scenario spec ({e})") from None
     sim = Simulator(_config(args.config), spring=args.spring)
+    key = _key(args.key_file)
+    host = args.addr.rpartition(":")[0].strip("[]") or args.addr
+    if key is None and not _loopback(host):
+        print(
+            f"vssea: warning: {args.addr} is reachable from other machines and no --key-file is given: any host on the "
+            "network can command this device (give a shared key for authenticated frames)",
+            file=sys.stderr,
+            flush=True,
+        )
     faults = {
         "loss": args.loss,
         "corrupt_crc": args.corrupt,
@@ -358,8 +430,10 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         realtime_priority=args.rt_priority,
         clock=args.clock,
         peer_timeout=args.peer_timeout,
+        session_timeout=args.session_timeout,
+        key=key,
     )
-    print(f"vssea emulator on {emu.address} ({args.clock} clock)", flush=True)
+    print(f"vssea emulator on {emu.address} ({args.clock} clock{', authenticated' if key else ''})", flush=True)
     # SIGTERM and Ctrl-C both end the run at a period boundary; the counters are printed.
     terminated: list[int] = []
     previous = signal.signal(signal.SIGTERM, lambda signum, frame: terminated.append(signum))
@@ -427,6 +501,33 @@ def _link_args(p: argparse.ArgumentParser) -> None:
         default=None,
         help="with --device ADDR on the wall clock: how long a read waits for the device's frame, µs (default 800, or the "
         "device configuration's link.read_timeout_us)",
+    )
+    p.add_argument(
+        "--key-file",
+        default=None,
+        metavar="FILE",
+        help="the link's shared key (64 hex digits): every frame authenticated (default: the device configuration's)",
+    )
+    p.add_argument(
+        "--watchdog-ms",
+        type=float,
+        default=None,
+        help="ask the device for this watchdog timeout at the start (ms; a busy PC stalls its host for tens of ms, the "
+        "device's 5 ms default then trips it; default: the device configuration's, or the device's own)",
+    )
+    p.add_argument(
+        "--max-missed-reads",
+        type=int,
+        default=None,
+        metavar="N",
+        help="stale readings in a row that are link loss (default 5, or the device configuration's [limits])",
+    )
+    p.add_argument(
+        "--max-overruns",
+        type=int,
+        default=None,
+        metavar="N",
+        help="late or skipped ticks in a row that stop the run (0: never; default 10, or the device configuration's)",
     )
 
 
@@ -512,6 +613,21 @@ def _parser() -> argparse.ArgumentParser:
     _link_args(ca)
     ca.set_defaults(func=_cmd_calibrate)
 
+    dv = sub.add_parser("device", help="a device by hand: clear a latched watchdog trip").add_subparsers(
+        dest="device_command", required=True
+    )
+    rs = dv.add_parser(
+        "reset",
+        help="clear the device's latched watchdog trip and say what was cleared",
+        description="Connects as a host, reads the status, sends a watchdog reset, reads it again and releases the "
+        "session. Exit 0 when the device reports no trip afterwards.",
+    )
+    rs.add_argument("address", help="HOST:PORT of the device")
+    rs.add_argument("--clock", choices=("wall", "stepped"), default="wall", help="the device's link clock (default wall)")
+    rs.add_argument("--key-file", default=None, metavar="FILE", help="the link's shared key, if the device authenticates")
+    rs.add_argument("--timeout", type=float, default=2.0, metavar="S", help="how long to wait for the device, s (default 2)")
+    rs.set_defaults(func=_cmd_device_reset)
+
     ex = sub.add_parser("experiments", help="list the experiments with their modes, variants and paper defaults")
     ex.set_defaults(func=_cmd_experiments)
 
@@ -593,6 +709,21 @@ def _parser() -> argparse.ArgumentParser:
         metavar="S",
         help="with --clock stepped: the silence after which a host counts as gone, s (the device then runs on at wall "
         "pace, so its watchdog trips; default 10)",
+    )
+    em.add_argument(
+        "--session-timeout",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="on the wall clock: how long a silent host keeps its session locked, s (frames from other addresses are "
+        "dropped meanwhile; default 0.5)",
+    )
+    em.add_argument(
+        "--key-file",
+        default=None,
+        metavar="FILE",
+        help="the link's shared key (64 hex digits): every frame authenticated; without it, binding an address other "
+        "hosts can reach prints a warning",
     )
     em.add_argument(
         "--hold",

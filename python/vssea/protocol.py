@@ -36,6 +36,7 @@ __all__ = [
     "MAX_FRAME_LEN",
     "VERSION",
     "CommandFrame",
+    "Config",
     "Link",
     "ProtocolError",
     "Release",
@@ -137,7 +138,17 @@ class Release:
     timestamp_us: int = 0
 
 
-Frame = SensorFrame | CommandFrame | WatchdogReset | Step | Release
+@dataclass(frozen=True)
+class Config:
+    """The device watchdog's timeout, µs (type 6): host -> device asks for it (taken only while the
+    drivers are disabled), device -> host answers with the timeout in force."""
+
+    seq: int
+    watchdog_timeout_us: int
+    timestamp_us: int = 0
+
+
+Frame = SensorFrame | CommandFrame | WatchdogReset | Step | Release | Config
 
 
 def _to_dict(frame) -> dict:
@@ -167,30 +178,38 @@ def _to_dict(frame) -> dict:
         return {"type": "step", "seq": frame.seq, "timestamp_us": frame.timestamp_us, "period": frame.period}
     if isinstance(frame, Release):
         return {"type": "release", "seq": frame.seq, "timestamp_us": frame.timestamp_us}
+    if isinstance(frame, Config):
+        return {
+            "type": "config",
+            "seq": frame.seq,
+            "timestamp_us": frame.timestamp_us,
+            "watchdog_timeout_us": frame.watchdog_timeout_us,
+        }
     raise TypeError(f"expected a SensorFrame, CommandFrame, WatchdogReset, Step, Release or dict, got {type(frame).__name__}")
 
 
-def encode(frame: Frame | Mapping) -> bytes:
-    """The wire bytes of ``frame`` (a frame object, or the dict form of :func:`decode_dict`).
+def encode(frame: Frame | Mapping, key: str | None = None) -> bytes:
+    """The wire bytes of ``frame`` (a frame object, or the dict form of :func:`decode_dict`),
+    authenticated with ``key`` (the link's shared key, 64 hex digits) if one is given.
 
     Raises :class:`ProtocolError` naming the field (a non-finite or out-of-range current, a
     sequence number outside u32, reserved bits).
     """
-    return _core.encode_frame(_to_dict(frame))
+    return _core.encode_frame(_to_dict(frame), key)
 
 
-def decode_dict(data: bytes) -> dict:
+def decode_dict(data: bytes, key: str | None = None) -> dict:
     """One datagram -> the frame as a plain dict (``type``, ``seq``, ``timestamp_us``, payload fields)."""
-    return _core.decode_frame(bytes(data))
+    return _core.decode_frame(bytes(data), key)
 
 
-def decode(data: bytes) -> Frame:
-    """One datagram (exactly one frame) -> a frame object.
+def decode(data: bytes, key: str | None = None) -> Frame:
+    """One datagram (exactly one frame) -> a frame object; with ``key``, its MAC must check.
 
     Raises :class:`ProtocolError` with the reason (bad magic, version, truncated, trailing bytes,
-    bad CRC, unknown type, payload length, values), checked in that order.
+    bad CRC, unknown type, authentication, payload length, values), checked in that order.
     """
-    d = decode_dict(data)
+    d = decode_dict(data, key)
     kind = d["type"]
     if kind == "sensors":
         return SensorFrame(
@@ -209,6 +228,8 @@ def decode(data: bytes) -> Frame:
         return Step(seq=d["seq"], period=d["period"], timestamp_us=d["timestamp_us"])
     if kind == "release":
         return Release(seq=d["seq"], timestamp_us=d["timestamp_us"])
+    if kind == "config":
+        return Config(seq=d["seq"], watchdog_timeout_us=d["watchdog_timeout_us"], timestamp_us=d["timestamp_us"])
     return WatchdogReset(seq=d["seq"], timestamp_us=d["timestamp_us"])
 
 
@@ -230,19 +251,22 @@ class Link:
     """A pure-Python UDP client of a device: send frames, receive sensor frames.
 
     It keeps its own sequence counter, starting at 1 like every host: a frame from a new sender
-    address starts a new host session on the device (its sequence check starts afresh), and the
-    device answers the sender of its last valid frame, so a fresh :class:`Link` takes over the
-    device from the previous host, and a runner connecting afterwards takes it back. Sending a
+    address starts a new host session on the device (its sequence check starts afresh) once no
+    other host holds one: a session is the host's until it releases it (:meth:`release`) or falls
+    silent for the device's session timeout (0.5 s for ``vssea emulate``; on the stepped clock
+    until its peer timeout), and frames from other addresses meanwhile are dropped. Sending a
     disabling command (:meth:`query`) is how to read the status without enabling anything; a
-    latched watchdog trip stays latched until :meth:`reset_watchdog`.
+    latched watchdog trip stays latched until :meth:`reset_watchdog`. ``key``: the link's shared
+    key (64 hex digits) when the device authenticates its frames.
 
     Against a device on the stepped link clock (``vssea emulate --clock stepped``) the device runs
     a period only when asked: :meth:`step` asks for the next one and returns its sensor frame, and
     :meth:`release` ends the session (the device's virtual time then stands still).
     """
 
-    def __init__(self, address: str) -> None:
+    def __init__(self, address: str, key: str | None = None) -> None:
         self.address = parse_address(address)
+        self.key = key
         self._sock = socket.socket(socket.AF_INET6 if ":" in self.address[0] else socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.connect(self.address)
         self.seq = 1
@@ -268,7 +292,7 @@ class Link:
 
     def send(self, frame: Frame | Mapping) -> None:
         """Send one frame as given (its own ``seq``)."""
-        self._sock.send(encode(frame))
+        self._sock.send(encode(frame, self.key))
 
     def command(self, currents: tuple[float, float] = (0.0, 0.0), enable: bool = False) -> None:
         """Send set-points (wire A) with the next sequence number."""
@@ -298,7 +322,7 @@ class Link:
             except (TimeoutError, ConnectionRefusedError):
                 continue
             try:
-                f = decode(data)
+                f = decode(data, self.key)
             except ProtocolError:
                 continue
             if isinstance(f, SensorFrame):
@@ -323,7 +347,7 @@ class Link:
             except (TimeoutError, ConnectionRefusedError):
                 continue
             try:
-                f = decode(data)
+                f = decode(data, self.key)
             except ProtocolError:
                 continue
             if isinstance(f, SensorFrame):
@@ -340,7 +364,7 @@ class Link:
                 except (BlockingIOError, ConnectionRefusedError):
                     break
                 try:
-                    f = decode(data)
+                    f = decode(data, self.key)
                 except ProtocolError:
                     continue
                 if isinstance(f, SensorFrame):

@@ -77,7 +77,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     if tolerant {
         opts.limits.max_missed_reads = 50;
-        opts.max_consecutive_overruns = 0;
+        opts.limits.max_consecutive_overruns = 0;
     }
     let wall = || WallClock::new(Duration::from_micros(100));
     let watchdog_timeout_us = if tolerant {

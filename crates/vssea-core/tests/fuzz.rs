@@ -147,12 +147,29 @@ fn device_toml() -> String {
             address: "127.0.0.1:5005".into(),
             period_us: 1000,
             read_timeout_us: 500,
-            watchdog_timeout_us: 5000,
+            watchdog_timeout_us: Some(5000),
+            key: None,
+            key_file: None,
         },
         actuator: Some(a),
         calibration: Some(vssea_core::link::protocol::Calibration::from_config(&a).unwrap()),
-        limits: Some(vssea_core::realtime::safety::SafetyLimits::from_config(&a, 1e-3).unwrap()),
-        homing: Some(vssea_core::control::calibrate::HomingOptions::default()),
+        // Every field of the limits and the homing, as changes (so the fuzzer mutates them).
+        limits: Some(
+            toml::Value::try_from(
+                vssea_core::realtime::safety::SafetyLimits::from_config(&a, 1e-3).unwrap(),
+            )
+            .unwrap()
+            .as_table()
+            .unwrap()
+            .clone(),
+        ),
+        homing: Some(
+            toml::Value::try_from(vssea_core::control::calibrate::HomingOptions::default())
+                .unwrap()
+                .as_table()
+                .unwrap()
+                .clone(),
+        ),
     }
     .to_toml_string()
 }

@@ -284,10 +284,8 @@ fn whole_lost_periods_are_skipped_counted_and_logged() {
     let sc = busy_scenario(&cfg, 0.1);
     let mut be = Troubled::new(simulated_backend(&cfg, None, &sc).unwrap());
     be.slow = |k| (k == 20).then_some(Duration::from_micros(3500));
-    let opts = RunOptions {
-        max_consecutive_overruns: 0,
-        ..opts(&cfg)
-    };
+    let mut opts = opts(&cfg);
+    opts.limits.max_consecutive_overruns = 0;
     let log = run_scripted(&cfg, &sc, &mut be, &opts);
     let s = &log.summary;
     assert_eq!(s.stop, StopReason::Completed);
@@ -330,10 +328,8 @@ fn consecutive_overruns_raise_a_fault_at_exactly_the_limit() {
     let sc = busy_scenario(&cfg, 0.2);
     let mut be = Troubled::new(simulated_backend(&cfg, None, &sc).unwrap());
     be.slow = |k| (k >= 10).then_some(Duration::from_micros(1500));
-    let opts = RunOptions {
-        max_consecutive_overruns: 5,
-        ..opts(&cfg)
-    };
+    let mut opts = opts(&cfg);
+    opts.limits.max_consecutive_overruns = 5;
     let log = run_scripted(&cfg, &sc, &mut be, &opts);
     let s = &log.summary;
     assert_eq!(
@@ -520,10 +516,8 @@ fn link_speed_after_skipped_deadlines_is_not_overestimated() {
     let mut limits = vssea_core::realtime::safety::SafetyLimits::from_config(&cfg, sc.dt).unwrap();
     limits.max_link_speed = 8.0;
     limits.max_deflection = 10.0; // the gear stays at 0 while the link turns
-    let opts = RunOptions {
-        max_consecutive_overruns: 0,
-        ..RunOptions::new(limits)
-    };
+    limits.max_consecutive_overruns = 0;
+    let opts = RunOptions::new(limits);
     let mut clock = be.clock.clone();
     let log = run_scenario(
         &cfg,

@@ -43,10 +43,8 @@ fn the_runner_allocates_nothing() {
     ];
     for mut clock in clocks {
         let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
-        let opts = RunOptions {
-            max_consecutive_overruns: 0,
-            ..RunOptions::for_config(&cfg, sc.dt).unwrap()
-        };
+        let mut opts = RunOptions::for_config(&cfg, sc.dt).unwrap();
+        opts.limits.max_consecutive_overruns = 0;
         let mut rows = 0usize;
         let virtual_time = clock.is_virtual();
         let (summary, allocations) = watched(|| {

@@ -31,10 +31,8 @@ fn the_wall_clock_run_is_the_simulation_until_a_deadline_is_skipped() {
     let sc = experiment(&cfg, 1.0);
     let want = sim::run(&cfg, None, &sc).unwrap();
     let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
-    let opts = RunOptions {
-        max_consecutive_overruns: 0,
-        ..RunOptions::for_config(&cfg, sc.dt).unwrap()
-    };
+    let mut opts = RunOptions::for_config(&cfg, sc.dt).unwrap();
+    opts.limits.max_consecutive_overruns = 0;
     let log = run_scenario(
         &cfg,
         &sc,
@@ -67,7 +65,7 @@ fn a_wall_clock_loopback_run_accounts_for_every_tick() {
     let cfg = ActuatorConfig::paper_prototype();
     let sc = experiment(&cfg, 2.0);
     let mut opts = with_missed_reads(&cfg, &sc, 50);
-    opts.max_consecutive_overruns = 0;
+    opts.limits.max_consecutive_overruns = 0;
     let emu_opts = EmulatorOptions {
         watchdog_timeout_us: 50_000,
         ..EmulatorOptions::default()

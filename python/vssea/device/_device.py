@@ -96,7 +96,8 @@ class Device(Simulator):
       time: the same bits under any load; a UDP device must run on the stepped link clock too).
       ``peer_timeout`` s: on the stepped clock, how long a silent device is waited for before it
       counts as gone (a liveness bound, never a result).
-    - ``max_consecutive_overruns``: overrun-or-missed ticks in a row that fault (0: never; default 10).
+    - ``max_consecutive_overruns``: overrun-or-missed ticks in a row that fault (0: never; default
+      the limits', 10); the same as ``limits={"max_consecutive_overruns": n}``.
     - ``realtime_priority``: run the loop's thread under ``SCHED_FIFO`` at this priority (1 .. 99)
       so the OS cannot delay it by whole periods for other work (see docs/runner.md); refused
       without the privilege (``CAP_SYS_NICE``), and then the run goes on at normal priority. The
@@ -126,7 +127,7 @@ class Device(Simulator):
         clock: str = "wall",
         peer_timeout: float = 10.0,
         spin_us: float = 100.0,
-        max_consecutive_overruns: int = 10,
+        max_consecutive_overruns: int | None = None,
         realtime_priority: int | None = None,
         telemetry: Callable[[TelemetryBlock], object] | None = None,
         telemetry_interval: float = 0.05,
@@ -157,7 +158,7 @@ class Device(Simulator):
         self.clock = _clock(clock)
         self.peer_timeout = float(peer_timeout)
         self.spin_us = float(spin_us)
-        self.max_consecutive_overruns = int(max_consecutive_overruns)
+        self.max_consecutive_overruns = None if max_consecutive_overruns is None else int(max_consecutive_overruns)
         self.realtime_priority = realtime_priority
         self.telemetry = telemetry
         self.telemetry_interval = float(telemetry_interval)
@@ -177,7 +178,8 @@ class Device(Simulator):
 
     def _backend_arg(self):
         if isinstance(self.backend, _UdpBackend):
-            return {"address": self.backend.address, "read_timeout": self.backend.timeout}
+            b = self.backend
+            return {"address": b.address, "read_timeout": b.timeout, "key": b.key, "watchdog_timeout_us": b.watchdog_timeout_us}
         return self.backend
 
     def run_spec(self, spec: Mapping, *, telemetry: Callable[[TelemetryBlock], object] | None = None, _stop=None) -> DeviceResult:
@@ -423,14 +425,18 @@ class RunStream:
 
 
 class _UdpBackend:
-    """A UDP device: its address and the host's read timeout (each run opens a fresh host socket)."""
+    """A UDP device: its address, the host's read timeout (s), the link key (64 hex digits or
+    None) and the watchdog timeout to ask the device for (µs or None). Each run opens a fresh
+    host socket."""
 
-    def __init__(self, address: str, timeout: float) -> None:
+    def __init__(self, address: str, timeout: float, key: str | None = None, watchdog_timeout_us: int | None = None) -> None:
         from ..protocol import parse_address
 
         parse_address(address)  # a bad port is named before anything is sent
         self.address = address
         self.timeout = timeout
+        self.key = key
+        self.watchdog_timeout_us = watchdog_timeout_us
 
     def __repr__(self) -> str:
         return f"udp:{self.address}"
@@ -457,10 +463,23 @@ def _same_actuator(config, actuator: _core.ActuatorConfig) -> _core.ActuatorConf
     return config
 
 
+def _read_key(key: str | None, key_file: str | os.PathLike | None) -> str | None:
+    if key is not None and key_file is not None:
+        raise ScenarioError("give key or key_file, not both")
+    if key_file is not None:
+        with open(key_file) as f:
+            key = f.read().strip()
+    return key
+
+
 def connect(
     address: str | None = None,
     config: _core.ActuatorConfig | str | os.PathLike | None = None,
     device_config: DeviceConfig | str | os.PathLike | Mapping | None = None,
+    *,
+    key: str | None = None,
+    key_file: str | os.PathLike | None = None,
+    watchdog_timeout_us: int | None = None,
     **options,
 ) -> Device:
     """A :class:`Device` on the UDP device at ``address`` (``"HOST:PORT"``; ``vssea emulate`` or a
@@ -476,6 +495,13 @@ def connect(
       period, so a lost frame costs one stale tick, not an overrun).
     - ``clock``: ``"wall"`` (default) or ``"stepped"`` (the device must run on the stepped link
       clock: ``vssea emulate --clock stepped``); see :class:`Device`.
+    - ``key`` (64 hex digits) or ``key_file``: the link's shared key; every frame is then
+      authenticated and only authenticated frames are taken (default: the device
+      configuration's ``link.key`` / ``link.key_file``, or none).
+    - ``watchdog_timeout_us``: ask the device for this watchdog timeout at the start of each
+      session (a busy PC stalls its host for tens of ms; the device's 5 ms default then trips);
+      the run does not start if the device keeps another. Default: the device configuration's
+      ``link.watchdog_timeout_us``, or leave the device's.
     - ``config``: the actuator (an :class:`~vssea.ActuatorConfig` or a TOML path; default the
       paper prototype, or the device configuration's, which it must then equal).
     - ``options``: the other :class:`Device` options (``telemetry``, ``log_dir``, ``homing``, ...).
@@ -483,11 +509,14 @@ def connect(
     Nothing is sent until a run or a calibration starts; each then announces the host with a
     disabling zero-current command and waits (up to 2 s) for the device's first frame.
     """
+    key = _read_key(key, key_file)
     if device_config is not None and not isinstance(device_config, Mapping):
         dc = _device_config(device_config)
         link = dc.link
+        resolved = dc.resolve()
+        wd = watchdog_timeout_us if watchdog_timeout_us is not None else link.get("watchdog_timeout_us")
         return Device(
-            _UdpBackend(address or link["address"], link["read_timeout_us"] * 1e-6),
+            _UdpBackend(address or link["address"], link["read_timeout_us"] * 1e-6, key or resolved["key"], wd),
             config,
             device_config=dc,
             _period=link["period_us"] * 1e-6,
@@ -509,4 +538,4 @@ def connect(
         raise ScenarioError(f"device_config.link.read_timeout_us = {timeout_us!r} is outside the allowed range (0, 1e7]")
     options.setdefault("calibration", dc.get("calibration"))
     options.setdefault("limits", dc.get("limits"))
-    return Device(_UdpBackend(address, timeout_us * 1e-6), config, **options)
+    return Device(_UdpBackend(address, timeout_us * 1e-6, key, watchdog_timeout_us), config, **options)

@@ -74,6 +74,11 @@ class Emulator:
       part; the world starts with the first host's first period). ``peer_timeout`` s: on the
       stepped clock, the silence after which a host counts as gone (the device then runs on at
       wall pace, so its watchdog trips).
+    - ``session_timeout``: on the wall clock, how long a host's session stays locked to it after
+      its last frame (s, default 0.5): until then frames from any other address are dropped and
+      counted (``stats["foreign"]``).
+    - ``key`` (64 hex digits): the link's shared key; every frame the device takes or sends is
+      then authenticated (a frame with a bad or missing MAC is refused: ``stats["bad_mac"]``).
     """
 
     def __init__(
@@ -93,6 +98,8 @@ class Emulator:
         realtime_priority: int | None = None,
         clock: str = "wall",
         peer_timeout: float = 10.0,
+        session_timeout: float = 0.5,
+        key: str | None = None,
     ) -> None:
         sim = simulator if simulator is not None else Simulator()
         if hold_until_enabled is None:
@@ -117,6 +124,8 @@ class Emulator:
             realtime_priority,
             clock,
             peer_timeout,
+            session_timeout,
+            key,
         )
         self.world = world
         self.clock = clock

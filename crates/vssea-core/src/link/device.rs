@@ -7,9 +7,10 @@
 //!
 //! [link]
 //! address = "127.0.0.1:5005"          # the device, IP:port
-//! period_us = 1000                    # control period, µs
-//! read_timeout_us = 500               # how long a read waits for the sensor frame, µs
-//! watchdog_timeout_us = 5000          # the device watchdog's timeout, µs
+//! period_us = 1000                    # control period, µs (default 1000)
+//! read_timeout_us = 800               # wall clock: how long a read waits for the sensor frame, µs (default 800)
+//! watchdog_timeout_us = 50000         # optional: the device watchdog's timeout the host asks for, µs
+//! key_file = "link.key"               # optional: the shared key of authenticated frames (or key = "64 hex digits")
 //!
 //! [calibration]                       # optional: absent = nominal (from the actuator, no offsets)
 //! rad_per_count = [0.0015707963267948967, 0.00015707963267948965, 0.0015707963267948967]
@@ -17,13 +18,18 @@
 //! zero_counts = [0, 0, 0]
 //! current_scale = [1.0, 1.0]
 //!
-//! [limits]                            # optional: absent = safety::SafetyLimits::from_config
-//! [homing]                            # optional: absent = calibrate::HomingOptions::default()
+//! [limits]                            # optional: changes to safety::SafetyLimits::from_config
+//! max_missed_reads = 50               #   e.g. a PC busy with other work
+//! max_consecutive_overruns = 0
+//!
+//! [homing]                            # optional: changes to calibrate::HomingOptions::default()
 //! ```
 //!
-//! Every table present must be complete, unknown fields are rejected, and errors name the
-//! field (`link.read_timeout_us`, `limits.max_deflection`, `calibration.rad_per_count[1]`)
-//! with the value and the allowed range, or the line and column of a TOML syntax error.
+//! `[limits]` and `[homing]` hold only the fields they change: the core overlays them on the
+//! defaults (`crate::overlay`). `[calibration]` is complete (the calibration writes it).
+//! Unknown fields are rejected, and errors name the field (`link.read_timeout_us`,
+//! `limits.max_deflection`, `calibration.rad_per_count[1]`) with the value and the allowed
+//! range, or the line and column of a TOML syntax error.
 //!
 //! Calibration lives here, not in [`ActuatorConfig`]: torque maps embed the actuator
 //! configuration they were built from and refuse any other, so recalibrating a bench (new
@@ -33,7 +39,8 @@ use crate::config::{ActuatorConfig, ConfigFileError};
 use crate::control::calibrate::HomingOptions;
 use crate::diag::{key_at, line_col};
 use crate::fault::{check, SetupError};
-use crate::link::protocol::Calibration;
+use crate::link::protocol::{Calibration, LinkKey};
+use crate::overlay::{overlay, OverlayError};
 use crate::realtime::safety::SafetyLimits;
 use core::fmt;
 use serde::{Deserialize, Serialize};
@@ -46,12 +53,32 @@ use std::string::String;
 pub struct LinkConfig {
     /// The device's UDP address, `IP:port`.
     pub address: String,
-    /// Control period, µs, in `[10, 10^6]`.
+    /// Control period, µs, in `[10, 10^6]`. Default 1000.
+    #[serde(default = "default_period_us")]
     pub period_us: u64,
-    /// How long a read waits for the device's sensor frame, µs, in `[1, period_us]`.
+    /// Wall clock: how long a read waits for the device's sensor frame, µs, in `[1,
+    /// period_us]`. Default 800 (below the 1 ms period, so a lost frame costs one stale tick,
+    /// not an overrun).
+    #[serde(default = "default_read_timeout_us")]
     pub read_timeout_us: u64,
-    /// The device watchdog's timeout, µs, in `[1, 10^7]` (what the emulator is started with).
-    pub watchdog_timeout_us: u64,
+    /// The device watchdog's timeout the host asks for at the start of each session (a Config
+    /// frame), µs, in `[1, 10^7]`; absent: the device keeps its own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub watchdog_timeout_us: Option<u64>,
+    /// The shared key of authenticated frames, 64 hexadecimal digits (or `key_file`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub key: Option<String>,
+    /// A file holding the key (64 hexadecimal digits), relative to this file's directory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub key_file: Option<String>,
+}
+
+fn default_period_us() -> u64 {
+    1000
+}
+
+fn default_read_timeout_us() -> u64 {
+    800
 }
 
 impl LinkConfig {
@@ -69,13 +96,31 @@ impl LinkConfig {
             1.0,
             self.period_us as f64,
         )?;
-        check(
-            "link.watchdog_timeout_us",
-            self.watchdog_timeout_us as f64,
-            1.0,
-            1e7,
-        )?;
+        if let Some(w) = self.watchdog_timeout_us {
+            check("link.watchdog_timeout_us", w as f64, 1.0, 1e7)?;
+        }
+        match (&self.key, &self.key_file) {
+            (Some(_), Some(_)) => return Err(DeviceConfigError::KeySource),
+            (Some(k), None) => {
+                LinkKey::from_hex(k)?;
+            }
+            _ => {}
+        }
         Ok(())
+    }
+
+    /// The link key: `key`, or the contents of `key_file` under `base`.
+    pub fn link_key(&self, base: &Path) -> Result<Option<LinkKey>, DeviceConfigError> {
+        match (&self.key, &self.key_file) {
+            (Some(k), _) => Ok(Some(LinkKey::from_hex(k)?)),
+            (None, Some(f)) => {
+                let path = base.join(f);
+                let text = std::fs::read_to_string(&path)
+                    .map_err(|error| DeviceConfigError::Io { path, error })?;
+                Ok(Some(LinkKey::from_hex(&text)?))
+            }
+            (None, None) => Ok(None),
+        }
     }
 
     /// The control period, s.
@@ -100,12 +145,12 @@ pub struct DeviceConfig {
     /// Encoder scales, zero offsets and current scales; `None`: nominal, uncalibrated.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<Calibration>,
-    /// Host-side safety limits; `None`: [`SafetyLimits::from_config`].
+    /// Changes to the host-side safety limits ([`SafetyLimits::from_config`]); `None`: none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub limits: Option<SafetyLimits>,
-    /// Homing settings; `None`: [`HomingOptions::default`].
+    pub limits: Option<toml::Table>,
+    /// Changes to the homing settings ([`HomingOptions::default`]); `None`: none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub homing: Option<HomingOptions>,
+    pub homing: Option<toml::Table>,
 }
 
 /// A device configuration with every default resolved and checked.
@@ -123,6 +168,8 @@ pub struct Device {
     pub homing: HomingOptions,
     /// The link.
     pub link: LinkConfig,
+    /// The link key (`link.key` or `link.key_file`), if any.
+    pub key: Option<LinkKey>,
 }
 
 /// Why a device configuration was rejected.
@@ -160,6 +207,16 @@ pub enum DeviceConfigError {
         /// The value given.
         value: String,
     },
+    /// Both `link.key` and `link.key_file` were given.
+    KeySource,
+    /// A change in `[limits]` or `[homing]` does not apply (it names the field).
+    Change(OverlayError),
+}
+
+impl From<OverlayError> for DeviceConfigError {
+    fn from(e: OverlayError) -> Self {
+        DeviceConfigError::Change(e)
+    }
 }
 
 impl fmt::Display for DeviceConfigError {
@@ -198,6 +255,10 @@ impl fmt::Display for DeviceConfigError {
                 f,
                 "link.address = {value:?} is not an IP:port address (such as \"127.0.0.1:5005\")"
             ),
+            DeviceConfigError::KeySource => {
+                write!(f, "give at most one of link.key and link.key_file")
+            }
+            DeviceConfigError::Change(e) => write!(f, "invalid device configuration: {e}"),
         }
     }
 }
@@ -242,11 +303,18 @@ impl DeviceConfig {
         if let Some(c) = &self.calibration {
             c.validate()?;
         }
+        // The changes name known fields of the right types, in range over the defaults of the
+        // inline actuator (of the paper's prototype while an `actuator_file` is unread;
+        // `resolve` checks them again over the file's actuator).
         if let Some(l) = &self.limits {
-            l.validate()?;
+            let a = self
+                .actuator
+                .unwrap_or_else(ActuatorConfig::paper_prototype);
+            let base = SafetyLimits::from_config(&a, self.link.dt())?;
+            overlay(&base, l, "limits")?.validate()?;
         }
         if let Some(h) = &self.homing {
-            h.validate()?;
+            overlay(&HomingOptions::default(), h, "homing")?.validate()?;
         }
         Ok(())
     }
@@ -274,17 +342,25 @@ impl DeviceConfig {
             Some(c) => c,
             None => Calibration::from_config(&actuator)?,
         };
-        let limits = match self.limits {
-            Some(l) => l,
-            None => SafetyLimits::from_config(&actuator, self.link.dt())?,
+        let defaults = SafetyLimits::from_config(&actuator, self.link.dt())?;
+        let limits = match &self.limits {
+            Some(l) => overlay(&defaults, l, "limits")?,
+            None => defaults,
         };
+        limits.validate()?;
+        let homing = match &self.homing {
+            Some(h) => overlay(&HomingOptions::default(), h, "homing")?,
+            None => HomingOptions::default(),
+        };
+        homing.validate()?;
         Ok(Device {
             actuator,
             calibration,
             calibrated: self.calibration.is_some(),
             limits,
-            homing: self.homing.unwrap_or_default(),
+            homing,
             link: self.link.clone(),
+            key: self.link.link_key(base)?,
         })
     }
 
@@ -322,12 +398,14 @@ mod tests {
                 address: "127.0.0.1:5005".into(),
                 period_us: 1000,
                 read_timeout_us: 500,
-                watchdog_timeout_us: 5000,
+                watchdog_timeout_us: Some(5000),
+                key: None,
+                key_file: None,
             },
             actuator: Some(a),
             calibration: Some(cal),
-            limits: Some(SafetyLimits::from_config(&a, 1e-3).unwrap()),
-            homing: Some(HomingOptions::default()),
+            limits: Some(toml::toml! { max_missed_reads = 5 max_deflection = 0.3 }),
+            homing: Some(toml::toml! { current = 0.5 }),
         }
     }
 
@@ -428,6 +506,28 @@ mod tests {
         assert!(!d.calibrated);
         assert_eq!(d.calibration, Calibration::from_config(&a).unwrap());
         assert_eq!(d.limits, SafetyLimits::from_config(&a, 1e-3).unwrap());
+        // A partial [limits] overlays the defaults; max_consecutive_overruns is one of them.
+        let partial = DeviceConfig::from_toml_str(&format!(
+            "{}\n[limits]\nmax_missed_reads = 50\nmax_consecutive_overruns = 0\n",
+            c.to_toml_string()
+        ))
+        .unwrap();
+        let d = partial.resolve(&dir).unwrap();
+        let want = SafetyLimits {
+            max_missed_reads: 50,
+            max_consecutive_overruns: 0,
+            ..SafetyLimits::from_config(&a, 1e-3).unwrap()
+        };
+        assert_eq!(d.limits, want);
+        let e = DeviceConfig::from_toml_str(&format!(
+            "{}\n[limits]\nmax_speed = 1.0\n",
+            c.to_toml_string()
+        ))
+        .unwrap_err();
+        assert!(
+            format!("{e}").contains("limits.max_speed: unknown field"),
+            "{e}"
+        );
         let missing = DeviceConfig {
             actuator_file: Some("nope.toml".into()),
             ..c

@@ -34,10 +34,10 @@
 
 use super::faults::{Datagram, FaultCounts, FaultPipe, LinkFaults};
 use super::protocol::{
-    decode, encode, CommandFlags, DeviceStatus, Message, Payload, SensorFrame, Watchdog,
-    CURRENT_BOUND, DEFAULT_WATCHDOG_US, MAX_FRAME_LEN,
+    decode_with, encode_with, CommandFlags, DeviceStatus, LinkKey, Message, Payload, SensorFrame,
+    Watchdog, CURRENT_BOUND, DEFAULT_WATCHDOG_US, MAX_FRAME_LEN,
 };
-use super::{is_idle, newer, LinkClock, LinkStats, POLL};
+use super::{is_idle, order, LinkClock, LinkStats, Seq, POLL};
 use crate::control::Commands;
 use crate::plant::hardware::Hardware;
 use crate::plant::sensors::Sensors;
@@ -74,7 +74,19 @@ pub struct EmulatorOptions {
     pub realtime_priority: Option<u8>,
     /// The clock. Default [`LinkClock::Wall`].
     pub clock: LinkClock,
+    /// Wall clock: how long a host's session stays locked to it after its last frame (a host
+    /// that died without releasing it); until then frames from other addresses are dropped
+    /// and counted. Default [`DEFAULT_SESSION_TIMEOUT`]. (On the stepped clock the lock lasts
+    /// while the host is in lockstep: until it releases or its peer timeout.)
+    pub session_timeout: Duration,
+    /// The shared key of authenticated frames (`None`, default: unauthenticated).
+    pub key: Option<LinkKey>,
 }
+
+/// Default [`EmulatorOptions::session_timeout`]: 0.5 s, a hundred periods beyond the default
+/// watchdog timeout, so a host's own stalls do not end its session, while a host that takes
+/// over after a crash waits half a second at most.
+pub const DEFAULT_SESSION_TIMEOUT: Duration = Duration::from_millis(500);
 
 impl Default for EmulatorOptions {
     fn default() -> Self {
@@ -87,6 +99,8 @@ impl Default for EmulatorOptions {
             hold_until_enabled: false,
             realtime_priority: None,
             clock: LinkClock::Wall,
+            session_timeout: DEFAULT_SESSION_TIMEOUT,
+            key: None,
         }
     }
 }
@@ -163,6 +177,8 @@ pub struct Emulator<H> {
     early_step: Option<u64>,
     /// Stepped clock: the device time a delivered frame is taken at (its due time), ns.
     at_ns: Option<u64>,
+    /// Wall clock: when the session's host was last heard (the session lock's timeout).
+    last_heard: Option<Instant>,
 }
 
 impl<H: Hardware> Emulator<H> {
@@ -221,6 +237,7 @@ impl<H: Hardware> Emulator<H> {
             fresh: false,
             early_step: None,
             at_ns: None,
+            last_heard: None,
         })
     }
 
@@ -337,16 +354,39 @@ impl<H: Hardware> Emulator<H> {
         self.enabled = false;
     }
 
+    /// Whether frames from `from` are locked out: a session with another host is live (on the
+    /// wall clock: heard within the session timeout; on the stepped clock: in lockstep).
+    fn locked_out(&self, from: SocketAddr) -> bool {
+        let Some(peer) = self.peer else { return false };
+        if peer == from {
+            return false;
+        }
+        match self.opts.clock {
+            LinkClock::Stepped { .. } => matches!(self.stepping, Stepping::Lockstep { .. }),
+            LinkClock::Wall => self
+                .last_heard
+                .is_some_and(|t| t.elapsed() < self.opts.session_timeout),
+        }
+    }
+
+    /// End the session (a release; the host's address no longer holds the lock).
+    fn end_session(&mut self) {
+        self.peer = None;
+        self.last_heard = None;
+    }
+
     /// A valid frame from `from`: whether it may act, starting a new session if the sender
-    /// is new. A stepped session in lockstep is locked to its host.
+    /// is new and no other host holds the session.
     fn admit(&mut self, from: SocketAddr) -> bool {
         if self.peer == Some(from) {
+            self.last_heard = Some(Instant::now());
             return true;
         }
-        if matches!(self.stepping, Stepping::Lockstep { .. }) {
+        if self.locked_out(from) {
             self.stats.foreign += 1;
             return false;
         }
+        self.last_heard = Some(Instant::now());
         // A new host session: its sequence numbers are its own (every host starts at 1), so
         // the check starts afresh; the watchdog latch stays, so a new host cannot clear a
         // trip by accident.
@@ -362,7 +402,7 @@ impl<H: Hardware> Emulator<H> {
     /// Take one data datagram (a command or a watchdog reset; through the fault pipe when
     /// one is set); returns whether it was a fresh command.
     fn handle(&mut self, bytes: &[u8], from: SocketAddr) -> bool {
-        let m = match decode(bytes) {
+        let m = match decode_with(bytes, self.opts.key.as_ref()) {
             Ok(m) => m,
             Err(e) => {
                 self.stats.reject(e);
@@ -374,15 +414,9 @@ impl<H: Hardware> Emulator<H> {
                 self.stats.dropped += 1;
                 return false;
             }
-            // The clock's frames never reach here (they bypass the fault pipe); a device on
-            // the wall clock has no use for them.
-            Payload::Step(_) | Payload::Release if !self.opts.clock.is_stepped() => {
-                if m.payload == Payload::Release && self.peer == Some(from) {
-                    self.peer = None;
-                    self.stats.received += 1;
-                } else {
-                    self.stats.dropped += 1;
-                }
+            // Session-control frames are taken on receipt (`control`), never here.
+            Payload::Step(_) | Payload::Release | Payload::Config { .. } => {
+                self.stats.dropped += 1;
                 return false;
             }
             _ => {}
@@ -390,9 +424,16 @@ impl<H: Hardware> Emulator<H> {
         if !self.admit(from) {
             return false;
         }
-        if !newer(m.seq, self.last_host_seq) {
-            self.stats.dropped += 1;
-            return false;
+        match order(m.seq, self.last_host_seq) {
+            Seq::Newer => {}
+            Seq::Old => {
+                self.stats.dropped += 1;
+                return false;
+            }
+            Seq::Jump => {
+                self.stats.jumped += 1;
+                return false;
+            }
         }
         self.stats.received += 1;
         self.last_host_seq = Some(m.seq);
@@ -429,7 +470,46 @@ impl<H: Hardware> Emulator<H> {
                 self.zero();
                 false
             }
-            Payload::Sensors(_) | Payload::Step(_) | Payload::Release => false,
+            Payload::Sensors(_) | Payload::Step(_) | Payload::Release | Payload::Config { .. } => {
+                false
+            }
+        }
+    }
+
+    /// A session-control frame (Step, Release, Config), taken on receipt: returns the clock
+    /// frame a stepped device waits for (Step, Release), if it is one.
+    fn control(&mut self, m: &Message, from: SocketAddr) -> Option<Payload> {
+        if !self.admit(from) {
+            return None;
+        }
+        self.stats.steps_received += 1;
+        match m.payload {
+            Payload::Config {
+                watchdog_timeout_us,
+            } => {
+                // Only while the drivers are disabled (a trip's latch stays either way).
+                if !self.is_enabled() {
+                    self.watchdog.set_timeout_us(u64::from(watchdog_timeout_us));
+                }
+                let now = self.watchdog.timeout_us() as u32;
+                self.send_control(
+                    Payload::Config {
+                        watchdog_timeout_us: now,
+                    },
+                    from,
+                );
+                None
+            }
+            Payload::Release if !self.opts.clock.is_stepped() => {
+                self.end_session();
+                None
+            }
+            Payload::Step(_) if !self.opts.clock.is_stepped() => {
+                // A device on its own clock has no use for the stepped clock's frames.
+                self.stats.dropped += 1;
+                None
+            }
+            p => Some(p),
         }
     }
 
@@ -454,21 +534,18 @@ impl<H: Hardware> Emulator<H> {
     /// pipe (or is taken at once); returns the clock frame (`Step`, `Release`) of a stepped
     /// link, which bypasses the pipe.
     fn receive_one(&mut self, bytes: &[u8], from: SocketAddr, now_ns: u64) -> Option<Payload> {
-        if matches!(self.stepping, Stepping::Lockstep { .. }) && self.peer != Some(from) {
-            // Another host while the session is locked to this one: dropped for good (valid
-            // or not: it never reaches the pipe, so it cannot act later either).
+        if self.locked_out(from) {
+            // Another host while the session is this one's: dropped for good (valid or not:
+            // it never reaches the pipe, so it cannot act later either).
             self.stats.foreign += 1;
             return None;
         }
-        if self.opts.clock.is_stepped() {
-            if let Ok(m) = decode(bytes) {
-                if matches!(m.payload, Payload::Step(_) | Payload::Release) {
-                    if !self.admit(from) {
-                        return None;
-                    }
-                    self.stats.steps_received += 1;
-                    return Some(m.payload);
-                }
+        if let Ok(m) = decode_with(bytes, self.opts.key.as_ref()) {
+            if matches!(
+                m.payload,
+                Payload::Step(_) | Payload::Release | Payload::Config { .. }
+            ) {
+                return self.control(&m, from);
             }
         }
         match Datagram::new(bytes, Some(from)) {
@@ -588,11 +665,12 @@ impl<H: Hardware> Emulator<H> {
                     Await::Released => {
                         // The sampled period stays open: the next session's first Step
                         // finishes it (virtual time stands still in between).
-                        self.peer = None;
+                        self.end_session();
                         self.stepping = Stepping::Idle;
                     }
                     Await::PeerGone => {
                         self.stats.peer_timeouts += 1;
+                        self.last_heard = None;
                         self.stepping = Stepping::FreeRun;
                         wall_next = Instant::now();
                     }
@@ -753,15 +831,22 @@ impl<H: Hardware> Emulator<H> {
 
     fn send_step(&mut self, k: u64) {
         let Some(peer) = self.peer else { return };
-        // The clock's frames carry the next data sequence number without taking it: the
-        // sensor frames' numbers stay one per period (the host counts periods by them).
+        self.send_control(Payload::Step(k), peer);
+    }
+
+    /// A session-control frame to `to`. It carries the next data sequence number without
+    /// taking it: the sensor frames' numbers stay one per period (the host counts periods by
+    /// them).
+    fn send_control(&mut self, payload: Payload, to: SocketAddr) {
         let msg = Message {
             seq: self.seq,
             timestamp_us: self.now_us(),
-            payload: Payload::Step(k),
+            payload,
         };
         let mut buf = [0u8; MAX_FRAME_LEN];
-        match encode(&msg, &mut buf).map(|n| self.socket.send_to(&buf[..n], peer)) {
+        match encode_with(&msg, self.opts.key.as_ref(), &mut buf)
+            .map(|n| self.socket.send_to(&buf[..n], to))
+        {
             Ok(Ok(_)) => self.stats.steps_sent += 1,
             _ => self.stats.send_errors += 1,
         }
@@ -807,7 +892,7 @@ impl<H: Hardware> Emulator<H> {
         };
         self.seq = self.seq.wrapping_add(1);
         let mut buf = [0u8; MAX_FRAME_LEN];
-        let Ok(n) = encode(&msg, &mut buf) else {
+        let Ok(n) = encode_with(&msg, self.opts.key.as_ref(), &mut buf) else {
             self.stats.send_errors += 1;
             return;
         };
@@ -832,7 +917,7 @@ impl<H: Hardware> Emulator<H> {
 mod tests {
     use super::*;
     use crate::control::Mode;
-    use crate::link::protocol::CommandFrame;
+    use crate::link::protocol::{encode, CommandFrame};
     use crate::plant::dynamics::SpringModel;
     use crate::sim::Scenario;
     use crate::ActuatorConfig;
@@ -844,6 +929,7 @@ mod tests {
         let hw = crate::realtime::manager::simulated_backend(&cfg, None, &sc).unwrap();
         let opts = EmulatorOptions {
             watchdog_timeout_us: watchdog_us,
+            session_timeout: Duration::from_millis(2),
             ..EmulatorOptions::default()
         };
         Emulator::bind(hw, "127.0.0.1:0", opts).unwrap()
@@ -887,6 +973,8 @@ mod tests {
 
     #[test]
     fn a_new_sender_address_is_a_new_session_with_the_latch_kept() {
+        // Session timeout 2 ms: host b is refused while a's session is live, and starts its
+        // own once a has been silent for it.
         let mut emu = emulator(1_000);
         let a: SocketAddr = "127.0.0.1:9".parse().unwrap();
         let b: SocketAddr = "127.0.0.1:10".parse().unwrap();
@@ -896,6 +984,9 @@ mod tests {
         }
         let (f, n) = command(301, 0.5, true);
         assert!(emu.handle(&f[..n], a));
+        let (f, n) = command(1, 0.0, false);
+        assert!(!emu.handle(&f[..n], b), "a holds the session");
+        assert_eq!((emu.stats().foreign, emu.peer), (1, Some(a)));
         std::thread::sleep(Duration::from_millis(5));
         emu.poll_watchdog();
         assert!(emu.watchdog().tripped());
@@ -907,9 +998,19 @@ mod tests {
         );
         assert_eq!((emu.sessions(), emu.peer), (2, Some(b)));
         assert!(emu.watchdog().tripped() && emu.applied() == Commands::default());
-        // Within b's session the sequence check holds: a duplicate is dropped.
+        // Within b's session the sequence check holds: a duplicate is dropped, and a jump of
+        // more than SEQ_WINDOW is refused without moving the numbering (b's next frame is
+        // still taken: one frame cannot lock a host out of its own device).
         let dropped = emu.stats().dropped;
         assert!(!emu.handle(&f[..n], b));
         assert_eq!(emu.stats().dropped, dropped + 1);
+        let (f, n) = command(1u32.wrapping_add(1 << 30), 0.0, false);
+        assert!(!emu.handle(&f[..n], b));
+        assert_eq!(emu.stats().jumped, 1);
+        // Half the number space away reads as older: dropped, the numbering kept too.
+        let (f, n) = command(1u32.wrapping_add(1 << 31), 0.0, false);
+        assert!(!emu.handle(&f[..n], b));
+        let (f, n) = command(2, 0.0, false);
+        assert!(emu.handle(&f[..n], b), "the host's own next frame is taken");
     }
 }

@@ -23,10 +23,10 @@
 //! session is released; [`UdpHardware::stop_confirmed`] says whether the device confirmed.
 
 use super::protocol::{
-    decode, encode, CommandFlags, CommandFrame, DeviceStatus, Message, Payload, SensorDecoder,
-    SensorFrame, CURRENT_BOUND, MAX_FRAME_LEN,
+    decode_with, encode_with, CommandFlags, CommandFrame, DeviceStatus, LinkKey, Message, Payload,
+    SensorDecoder, SensorFrame, CURRENT_BOUND, MAX_FRAME_LEN,
 };
-use super::{is_idle, newer, recv_until, LinkClock, LinkStats, POLL};
+use super::{is_idle, order, recv_until, LinkClock, LinkStats, Seq, POLL};
 use crate::control::Commands;
 use crate::plant::hardware::{Backend, BackendError, BackendTiming, Hardware, Reading};
 use crate::plant::sensors::Sensors;
@@ -96,6 +96,11 @@ pub struct UdpHardware {
     wall_device: bool,
     released: bool,
     stop_confirmed: Option<bool>,
+    key: Option<LinkKey>,
+    /// The device watchdog timeout this host asks for (a Config frame at the start), µs.
+    want_watchdog: Option<u32>,
+    /// The device's answer: the timeout in force, µs.
+    device_watchdog: Option<u32>,
 }
 
 impl UdpHardware {
@@ -108,6 +113,18 @@ impl UdpHardware {
         decoder: SensorDecoder,
         clock: LinkClock,
         timeout: Duration,
+    ) -> io::Result<Self> {
+        Self::connect_with(device, decoder, clock, timeout, None)
+    }
+
+    /// [`UdpHardware::connect`] with the link's shared key: every frame is authenticated, and
+    /// only authenticated frames from the device are taken.
+    pub fn connect_with(
+        device: impl ToSocketAddrs,
+        decoder: SensorDecoder,
+        clock: LinkClock,
+        timeout: Duration,
+        key: Option<LinkKey>,
     ) -> io::Result<Self> {
         let device = device
             .to_socket_addrs()?
@@ -145,9 +162,52 @@ impl UdpHardware {
             wall_device: false,
             released: false,
             stop_confirmed: None,
+            key,
+            want_watchdog: None,
+            device_watchdog: None,
         };
         hw.announce();
         Ok(hw)
+    }
+
+    /// Ask the device for this watchdog timeout, µs, at the start of the session (a Config
+    /// frame; a device takes it only while its drivers are disabled). `prepare` fails, saying
+    /// so, if the device keeps another.
+    pub fn request_watchdog_timeout(&mut self, timeout_us: u32) {
+        self.want_watchdog = Some(timeout_us);
+        self.send_config();
+    }
+
+    /// The device's watchdog timeout as it last reported it (after a request), µs.
+    pub fn device_watchdog_us(&self) -> Option<u32> {
+        self.device_watchdog
+    }
+
+    fn send_config(&mut self) {
+        if let Some(us) = self.want_watchdog {
+            self.send(Payload::Config {
+                watchdog_timeout_us: us,
+            });
+        }
+    }
+
+    /// `prepare`'s last step: the device keeps the watchdog timeout asked for, or the run does
+    /// not start.
+    fn check_watchdog(&self) -> Result<(), BackendError> {
+        match (self.want_watchdog, self.device_watchdog) {
+            (Some(w), Some(d)) if w != d => Err(BackendError::NotReady {
+                what: "the device kept another watchdog timeout than the one asked for (it takes a change only while its drivers are disabled, within [1, 10^7] us)",
+            }),
+            (Some(_), None) => Err(BackendError::NotReady {
+                what: "the device did not answer the watchdog timeout request (Config frame): an older device, or one without the option",
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    /// Whether the device's answer to a watchdog request is still missing or refused.
+    fn watchdog_pending(&self) -> bool {
+        self.want_watchdog.is_some() && self.device_watchdog != self.want_watchdog
     }
 
     fn announce(&mut self) {
@@ -269,16 +329,38 @@ impl UdpHardware {
     }
 
     /// Take one datagram as a sensor frame if it is newer than the last; returns it if it was.
+    /// A Config answer is recorded ([`UdpHardware::device_watchdog_us`]).
     fn take(&mut self, bytes: &[u8]) -> Option<SensorFrame> {
-        match decode(bytes) {
+        match decode_with(bytes, self.key.as_ref()) {
             Ok(Message {
                 seq,
                 payload: Payload::Sensors(f),
                 ..
-            }) if newer(seq, self.last_device_seq) => {
-                self.stats.received += 1;
-                self.last_device_seq = Some(seq);
-                Some(f)
+            }) => match order(seq, self.last_device_seq) {
+                Seq::Newer => {
+                    self.stats.received += 1;
+                    self.last_device_seq = Some(seq);
+                    Some(f)
+                }
+                Seq::Old => {
+                    self.stats.dropped += 1;
+                    None
+                }
+                Seq::Jump => {
+                    self.stats.jumped += 1;
+                    None
+                }
+            },
+            Ok(Message {
+                payload:
+                    Payload::Config {
+                        watchdog_timeout_us,
+                    },
+                ..
+            }) => {
+                self.stats.steps_received += 1;
+                self.device_watchdog = Some(watchdog_timeout_us);
+                None
             }
             Ok(_) => {
                 self.stats.dropped += 1;
@@ -297,13 +379,15 @@ impl UdpHardware {
             timestamp_us: self.t0.elapsed().as_micros() as u64,
             payload,
         };
-        // A Step is the clock, not data: it does not take a sequence number.
-        if !matches!(payload, Payload::Step(_)) {
+        // A session-control frame (Step, Config) is not data: it does not take a sequence
+        // number.
+        let control = matches!(payload, Payload::Step(_) | Payload::Config { .. });
+        if !control {
             self.seq = self.seq.wrapping_add(1);
         }
         let mut buf = [0u8; MAX_FRAME_LEN];
-        match encode(&msg, &mut buf).map(|n| self.socket.send(&buf[..n])) {
-            Ok(Ok(_)) if matches!(payload, Payload::Step(_)) => self.stats.steps_sent += 1,
+        match encode_with(&msg, self.key.as_ref(), &mut buf).map(|n| self.socket.send(&buf[..n])) {
+            Ok(Ok(_)) if control => self.stats.steps_sent += 1,
             Ok(Ok(_)) => self.stats.sent += 1,
             // An ICMP "port unreachable" for an earlier datagram: the device's port is closed
             // (it died or restarts). UDP has no connection to fail: counted, and the readings
@@ -335,7 +419,7 @@ impl UdpHardware {
                     if let Ok(Message {
                         payload: Payload::Step(s),
                         ..
-                    }) = decode(bytes)
+                    }) = decode_with(bytes, self.key.as_ref())
                     {
                         self.stats.steps_received += 1;
                         if s == k {
@@ -572,7 +656,7 @@ impl Backend for UdpHardware {
                 return Err(BackendError::NotReady { what });
             }
             self.primed = Some(frame);
-            return Ok(());
+            return self.check_watchdog();
         }
         let deadline = Instant::now() + PREPARE_TIMEOUT;
         loop {
@@ -585,10 +669,11 @@ impl Backend for UdpHardware {
             }
             if Instant::now() >= deadline {
                 return Err(BackendError::NotReady {
-                    what: "no sensor frame from the device within 2 s (the announce was resent every 50 ms): is it running, at this address, on the wall clock?",
+                    what: "no sensor frame from the device within 2 s (the announce was resent every 50 ms): is it running, at this address, on the wall clock, with the same link key?",
                 });
             }
             self.announce();
+            self.send_config();
         }
         let mut buf = [0u8; 2048];
         let now = Instant::now();
@@ -639,7 +724,23 @@ impl Backend for UdpHardware {
         self.epoch_seq = last_seq.wrapping_add(1);
         self.window_min = None;
         self.window_frames = 0;
-        Ok(())
+        if self.watchdog_pending() {
+            // The answer did not come with the first frames: ask again while frames come.
+            let deadline = Instant::now() + PREPARE_TIMEOUT;
+            let mut resend = Instant::now();
+            while self.watchdog_pending() && Instant::now() < deadline {
+                if Instant::now() >= resend {
+                    self.send_config();
+                    resend = Instant::now() + ANNOUNCE_INTERVAL;
+                }
+                if let Ok(Some((n, _))) = recv_until(&self.socket, &mut buf, resend.min(deadline)) {
+                    if self.take(&buf[..n]).is_some() {
+                        self.stats.superseded += 1;
+                    }
+                }
+            }
+        }
+        self.check_watchdog()
     }
 
     /// Wall clock: when tick 0's frame was due, as estimated in `prepare` and refined by every

@@ -115,20 +115,47 @@ mod std_parts {
         pub peer_timeouts: u64,
         /// Device: valid frames from a host other than the session's (dropped).
         pub foreign: u64,
+        /// Frames refused by the authentication: a bad MAC, a missing one (this end has a
+        /// key), or an unexpected one (this end has none).
+        pub bad_mac: u64,
+        /// Valid frames whose sequence jumped more than `protocol::SEQ_WINDOW` ahead of the
+        /// last taken (refused: no single frame can move the numbering out of reach).
+        pub jumped: u64,
     }
 
     impl LinkStats {
         pub(crate) fn reject(&mut self, e: FrameError) {
             match e {
                 FrameError::BadCrc { .. } => self.bad_crc += 1,
+                FrameError::BadMac | FrameError::Unauthenticated | FrameError::UnexpectedMac => {
+                    self.bad_mac += 1
+                }
                 _ => self.rejected += 1,
             }
         }
     }
 
-    /// Whether `seq` is newer than `last` (serial-number arithmetic, so wrapping is fine).
-    pub(crate) fn newer(seq: u32, last: Option<u32>) -> bool {
-        last.is_none_or(|l| (seq.wrapping_sub(l) as i32) > 0)
+    /// How a sequence number compares with the last one taken.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub(crate) enum Seq {
+        /// Newer, within `SEQ_WINDOW`: take it.
+        Newer,
+        /// Not newer (a duplicate or reordered frame): drop it.
+        Old,
+        /// More than `SEQ_WINDOW` ahead: refuse it (a forged or damaged number).
+        Jump,
+    }
+
+    /// How `seq` compares with `last` (serial-number arithmetic, so wrapping is fine; the
+    /// first frame of a session is always newer).
+    pub(crate) fn order(seq: u32, last: Option<u32>) -> Seq {
+        let Some(l) = last else { return Seq::Newer };
+        match seq.wrapping_sub(l) {
+            0 => Seq::Old,
+            d if d <= super::protocol::SEQ_WINDOW => Seq::Newer,
+            d if (d as i32) < 0 => Seq::Old,
+            _ => Seq::Jump,
+        }
     }
 
     /// Sleep step of the receive waits.

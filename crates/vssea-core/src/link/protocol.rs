@@ -13,12 +13,13 @@
 //! |----------|------|----------------|--------------------------------------------------------|
 //! | 0        | 2    | magic          | `0x56 0x53` (ASCII `"VS"`)                             |
 //! | 2        | 1    | version        | [`VERSION`] (1)                                        |
-//! | 3        | 1    | type           | [`MsgType`]: 1 sensors, 2 command, 3 watchdog reset, 4 step, 5 release |
+//! | 3        | 1    | type           | [`MsgType`] code (bits 0-6: 1 sensors, 2 command, 3 watchdog reset, 4 step, 5 release, 6 config); bit 7: authenticated |
 //! | 4        | 4    | sequence       | u32, per sender: +1 per frame sent, wraps at 2^32      |
 //! | 8        | 8    | timestamp      | u64, µs on the sender's monotonic clock                |
 //! | 16       | 2    | payload length | u16, bytes; must equal the type's length below         |
 //! | 18       | n    | payload        | see below                                              |
-//! | 18 + n   | 4    | CRC-32         | IEEE 802.3 (as `zlib.crc32`) of bytes `0 .. 18 + n`    |
+//! | 18 + n   | 16   | MAC            | only if type bit 7 is set: see *Authentication*        |
+//! | 18 + n + m | 4  | CRC-32         | IEEE 802.3 (as `zlib.crc32`) of every byte before it (`m` = 16 or 0) |
 //!
 //! **Sensors** (type 1, device -> host, n = 38): one sample, sent every device tick.
 //!
@@ -57,6 +58,21 @@
 //! **Release** (type 5, host -> device, n = 0): the host ends its session (a stepped device
 //! then waits, its virtual time still, for the next host).
 //!
+//! **Config** (type 6, both directions, n = 4): u32, the device watchdog's timeout, µs. Host ->
+//! device: asks for it (taken only while the drivers are disabled, within `[1, 10^7]`); device
+//! -> host: the timeout in force after the request (the host compares). Like Step and Release a
+//! session-control frame: handled on receipt, never fault-injected.
+//!
+//! # Authentication
+//!
+//! With a shared 32-byte key ([`LinkKey`]) on both ends, every frame carries a MAC: type bit 7
+//! set, and 16 bytes after the payload, the first 16 bytes of HMAC-SHA256(key, bytes `0 .. 18 +
+//! n`) (header, sequence and payload). A receiver with a key takes only frames whose MAC checks
+//! (compared in constant time); one without a key refuses authenticated frames (the two ends
+//! must agree). Replay is refused by the sequence check; a sequence more than [`SEQ_WINDOW`]
+//! ahead of the last taken is refused too, so no single frame, forged or damaged, can move a
+//! host's numbering out of reach.
+//!
 //! Checks, in order (the first failure is the error): magic, version, length (truncated or
 //! trailing bytes), CRC, type, payload length, values. Values must be finite and inside
 //! `[-CURRENT_BOUND, CURRENT_BOUND]` A (a sanity bound of the format, not a driver limit;
@@ -92,7 +108,15 @@ pub const CRC_LEN: usize = 4;
 /// The shortest valid frame (an empty payload).
 pub const MIN_FRAME_LEN: usize = HEADER_LEN + CRC_LEN;
 /// The longest frame of this version (a sensor frame); a buffer this long fits any message.
-pub const MAX_FRAME_LEN: usize = HEADER_LEN + SENSORS_LEN + CRC_LEN;
+pub const MAX_FRAME_LEN: usize = HEADER_LEN + SENSORS_LEN + MAC_LEN + CRC_LEN;
+/// Bytes of a frame's MAC (authenticated frames only).
+pub const MAC_LEN: usize = 16;
+/// Type-byte bit that marks an authenticated frame.
+pub const AUTH_FLAG: u8 = 0x80;
+/// Largest forward jump of a sender's sequence number a receiver takes (1024 frames: a second
+/// at 1 kHz). A frame further ahead is refused and counted: it cannot move the receiver's
+/// numbering beyond the sender's real next frames.
+pub const SEQ_WINDOW: u32 = 1024;
 /// Largest magnitude of a current on the wire, A (measured or set-point).
 pub const CURRENT_BOUND: f32 = 100.0;
 
@@ -113,6 +137,8 @@ pub enum MsgType {
     Step = 4,
     /// Host -> device: the host ends its session.
     Release = 5,
+    /// Both directions: the device watchdog's timeout (asked for / in force), µs.
+    Config = 6,
 }
 
 impl MsgType {
@@ -124,6 +150,7 @@ impl MsgType {
             3 => Some(MsgType::ResetWatchdog),
             4 => Some(MsgType::Step),
             5 => Some(MsgType::Release),
+            6 => Some(MsgType::Config),
             _ => None,
         }
     }
@@ -135,10 +162,11 @@ impl MsgType {
             MsgType::Command => COMMAND_LEN,
             MsgType::ResetWatchdog | MsgType::Release => 0,
             MsgType::Step => 8,
+            MsgType::Config => 4,
         }
     }
 
-    /// Whole frame bytes of this type.
+    /// Whole frame bytes of this type, unauthenticated (add [`MAC_LEN`] for an authenticated one).
     pub const fn frame_len(self) -> usize {
         HEADER_LEN + self.payload_len() + CRC_LEN
     }
@@ -151,6 +179,7 @@ impl MsgType {
             MsgType::ResetWatchdog => "watchdog reset",
             MsgType::Step => "step",
             MsgType::Release => "release",
+            MsgType::Config => "config",
         }
     }
 }
@@ -262,6 +291,11 @@ pub enum Payload {
     Step(u64),
     /// The host ends its session (type 5).
     Release,
+    /// The device watchdog's timeout, µs (type 6).
+    Config {
+        /// Watchdog timeout, µs.
+        watchdog_timeout_us: u32,
+    },
 }
 
 impl Payload {
@@ -273,6 +307,7 @@ impl Payload {
             Payload::ResetWatchdog => MsgType::ResetWatchdog,
             Payload::Step(_) => MsgType::Step,
             Payload::Release => MsgType::Release,
+            Payload::Config { .. } => MsgType::Config,
         }
     }
 
@@ -291,6 +326,20 @@ impl Payload {
                 check_bits("command.flags", c.flags.reserved())
             }
             Payload::ResetWatchdog | Payload::Step(_) | Payload::Release => Ok(()),
+            Payload::Config {
+                watchdog_timeout_us,
+            } => {
+                if (1..=10_000_000).contains(watchdog_timeout_us) {
+                    Ok(())
+                } else {
+                    Err(FrameError::OutOfRange {
+                        field: "config.watchdog_timeout_us",
+                        value: *watchdog_timeout_us as f32,
+                        min: 1.0,
+                        max: 1e7,
+                    })
+                }
+            }
         }
     }
 }
@@ -386,6 +435,12 @@ pub enum FrameError {
         /// The reserved bits that are set.
         bits: u16,
     },
+    /// This receiver has a key: the frame carries no MAC.
+    Unauthenticated,
+    /// The frame's MAC is not the key's (forged, or another key).
+    BadMac,
+    /// The frame carries a MAC, this receiver has no key.
+    UnexpectedMac,
 }
 
 impl fmt::Display for FrameError {
@@ -442,6 +497,18 @@ impl fmt::Display for FrameError {
             FrameError::ReservedBits { field, bits } => {
                 write!(f, "{field} has reserved bits {bits:#06x} set")
             }
+            FrameError::Unauthenticated => write!(
+                f,
+                "unauthenticated frame: this end has a link key, the frame carries no MAC"
+            ),
+            FrameError::BadMac => write!(
+                f,
+                "bad MAC: the frame was not made with this end's link key (forged, or another key)"
+            ),
+            FrameError::UnexpectedMac => write!(
+                f,
+                "authenticated frame, but this end has no link key (configure the same key on both ends)"
+            ),
         }
     }
 }
@@ -511,14 +578,81 @@ impl Reader<'_> {
     }
 }
 
+/// A shared link key: 32 bytes (see the module docs, *Authentication*).
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct LinkKey(pub [u8; 32]);
+
+impl core::fmt::Debug for LinkKey {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        // Never print a secret.
+        write!(f, "LinkKey(..)")
+    }
+}
+
+impl LinkKey {
+    /// A key from 64 hexadecimal digits.
+    pub fn from_hex(text: &str) -> Result<LinkKey, SetupError> {
+        let t = text.trim().as_bytes();
+        if t.len() != 64 {
+            return Err(SetupError::OutOfRange {
+                name: "link.key (hex digits)",
+                value: t.len() as f64,
+                min: 64.0,
+                max: 64.0,
+            });
+        }
+        let digit = |c: u8| -> Option<u8> {
+            match c {
+                b'0'..=b'9' => Some(c - b'0'),
+                b'a'..=b'f' => Some(c - b'a' + 10),
+                b'A'..=b'F' => Some(c - b'A' + 10),
+                _ => None,
+            }
+        };
+        let mut k = [0u8; 32];
+        for (i, b) in k.iter_mut().enumerate() {
+            match (digit(t[2 * i]), digit(t[2 * i + 1])) {
+                (Some(h), Some(l)) => *b = h << 4 | l,
+                _ => {
+                    return Err(SetupError::OutOfRange {
+                        name: "link.key (a hexadecimal digit at this index)",
+                        value: (2 * i) as f64,
+                        min: 0.0,
+                        max: 63.0,
+                    })
+                }
+            }
+        }
+        Ok(LinkKey(k))
+    }
+
+    fn mac(&self, bytes: &[u8]) -> hmac::Hmac<sha2::Sha256> {
+        use hmac::Mac;
+        let mut m = <hmac::Hmac<sha2::Sha256> as Mac>::new_from_slice(&self.0)
+            .expect("HMAC takes a key of any length");
+        m.update(bytes);
+        m
+    }
+}
+
 /// Write `msg` as one frame at the start of `out`; returns the frame's length in bytes
 /// ([`MsgType::frame_len`]). The payload is checked first ([`Payload::validate`]), so whatever
 /// encodes also decodes, to an equal message.
 pub fn encode(msg: &Message, out: &mut [u8]) -> Result<usize, FrameError> {
+    encode_with(msg, None, out)
+}
+
+/// [`encode`], authenticated with `key` when one is given (see the module docs).
+pub fn encode_with(
+    msg: &Message,
+    key: Option<&LinkKey>,
+    out: &mut [u8],
+) -> Result<usize, FrameError> {
     msg.payload.validate()?;
     let kind = msg.payload.kind();
     let n = kind.payload_len();
-    let total = kind.frame_len();
+    let mac_len = if key.is_some() { MAC_LEN } else { 0 };
+    let total = kind.frame_len() + mac_len;
     if out.len() < total {
         return Err(FrameError::BufferTooSmall {
             len: out.len(),
@@ -530,7 +664,8 @@ pub fn encode(msg: &Message, out: &mut [u8]) -> Result<usize, FrameError> {
         pos: 0,
     };
     w.put(&MAGIC);
-    w.put(&[VERSION, kind as u8]);
+    let code = kind as u8 | if key.is_some() { AUTH_FLAG } else { 0 };
+    w.put(&[VERSION, code]);
     w.put(&msg.seq.to_le_bytes());
     w.put(&msg.timestamp_us.to_le_bytes());
     w.put(&(n as u16).to_le_bytes());
@@ -552,17 +687,32 @@ pub fn encode(msg: &Message, out: &mut [u8]) -> Result<usize, FrameError> {
             w.put(&c.flags.0.to_le_bytes());
         }
         Payload::Step(k) => w.put(&k.to_le_bytes()),
+        Payload::Config {
+            watchdog_timeout_us,
+        } => w.put(&watchdog_timeout_us.to_le_bytes()),
         Payload::ResetWatchdog | Payload::Release => {}
     }
-    let crc = crc32fast::hash(&w.buf[..HEADER_LEN + n]);
+    if let Some(k) = key {
+        use hmac::Mac;
+        let tag = k.mac(&w.buf[..HEADER_LEN + n]).finalize().into_bytes();
+        w.put(&tag[..MAC_LEN]);
+    }
+    let crc = crc32fast::hash(&w.buf[..HEADER_LEN + n + mac_len]);
     w.put(&crc.to_le_bytes());
     debug_assert_eq!(w.pos, total);
     Ok(total)
 }
 
 /// Read one frame: `buf` must be exactly one frame (one UDP datagram). Checks in the order
-/// of the module documentation and returns the first failure.
+/// of the module documentation and returns the first failure. Refuses authenticated frames
+/// (this end has no key); see [`decode_with`].
 pub fn decode(buf: &[u8]) -> Result<Message, FrameError> {
+    decode_with(buf, None)
+}
+
+/// [`decode`] with this end's link key: with a key, only frames whose MAC checks are taken;
+/// without one, authenticated frames are refused.
+pub fn decode_with(buf: &[u8], key: Option<&LinkKey>) -> Result<Message, FrameError> {
     let got = buf.len();
     if got >= 2 && buf[..2] != MAGIC {
         return Err(FrameError::BadMagic {
@@ -578,11 +728,13 @@ pub fn decode(buf: &[u8]) -> Result<Message, FrameError> {
             needed: MIN_FRAME_LEN,
         });
     }
+    let authenticated = buf[3] & AUTH_FLAG != 0;
+    let mac_len = if authenticated { MAC_LEN } else { 0 };
     let mut r = Reader { buf, pos: 4 };
     let seq = r.u32();
     let timestamp_us = u64::from_le_bytes(r.take());
     let n = usize::from(r.u16());
-    let frame = HEADER_LEN + n + CRC_LEN;
+    let frame = HEADER_LEN + n + mac_len + CRC_LEN;
     if got < frame {
         return Err(FrameError::Truncated { got, needed: frame });
     }
@@ -595,11 +747,23 @@ pub fn decode(buf: &[u8]) -> Result<Message, FrameError> {
         buf[frame - 2],
         buf[frame - 1],
     ]);
-    let computed = crc32fast::hash(&buf[..HEADER_LEN + n]);
+    let computed = crc32fast::hash(&buf[..HEADER_LEN + n + mac_len]);
     if stored != computed {
         return Err(FrameError::BadCrc { stored, computed });
     }
-    let kind = MsgType::from_code(buf[3]).ok_or(FrameError::UnknownType { found: buf[3] })?;
+    let code = buf[3] & !AUTH_FLAG;
+    let kind = MsgType::from_code(code).ok_or(FrameError::UnknownType { found: code })?;
+    match (key, authenticated) {
+        (Some(_), false) => return Err(FrameError::Unauthenticated),
+        (None, true) => return Err(FrameError::UnexpectedMac),
+        (Some(k), true) => {
+            use hmac::Mac;
+            k.mac(&buf[..HEADER_LEN + n])
+                .verify_truncated_left(&buf[HEADER_LEN + n..HEADER_LEN + n + MAC_LEN])
+                .map_err(|_| FrameError::BadMac)?;
+        }
+        (None, false) => {}
+    }
     if n != kind.payload_len() {
         return Err(FrameError::PayloadLength {
             kind,
@@ -621,6 +785,9 @@ pub fn decode(buf: &[u8]) -> Result<Message, FrameError> {
         MsgType::ResetWatchdog => Payload::ResetWatchdog,
         MsgType::Step => Payload::Step(u64::from_le_bytes(r.take())),
         MsgType::Release => Payload::Release,
+        MsgType::Config => Payload::Config {
+            watchdog_timeout_us: r.u32(),
+        },
     };
     payload.validate()?;
     Ok(Message {
@@ -766,6 +933,16 @@ impl Watchdog {
     /// The timeout, µs.
     pub fn timeout_us(&self) -> u64 {
         self.timeout_us
+    }
+
+    /// Change the timeout (`[1, 10^7]` µs) while disarmed; a latched trip stays latched.
+    /// `false` (nothing changed) while armed (the drivers are enabled) or out of range.
+    pub fn set_timeout_us(&mut self, timeout_us: u64) -> bool {
+        if self.armed_at.is_some() || !(1..=10_000_000).contains(&timeout_us) {
+            return false;
+        }
+        self.timeout_us = timeout_us;
+        true
     }
 
     /// A valid command arrived at `now_us`; `enable` is its enable flag. Returns whether its
@@ -930,11 +1107,54 @@ mod tests {
     }
 
     #[test]
+    fn authenticated_frames_check_their_mac_and_the_key_must_agree() {
+        let k = LinkKey::from_hex(&"0f".repeat(32)).unwrap();
+        let msg = Message {
+            seq: 9,
+            timestamp_us: 77,
+            payload: Payload::Command(CommandFrame {
+                currents: [0.5, -0.25],
+                flags: CommandFlags::ENABLE,
+            }),
+        };
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let n = encode_with(&msg, Some(&k), &mut buf).unwrap();
+        assert_eq!(n, MsgType::Command.frame_len() + MAC_LEN);
+        assert_eq!(decode_with(&buf[..n], Some(&k)), Ok(msg));
+        assert_eq!(decode(&buf[..n]), Err(FrameError::UnexpectedMac));
+        let other = LinkKey([1; 32]);
+        assert_eq!(
+            decode_with(&buf[..n], Some(&other)),
+            Err(FrameError::BadMac)
+        );
+        // A changed payload byte with a recomputed CRC: the MAC still catches it.
+        let mut forged = buf;
+        forged[HEADER_LEN] ^= 1;
+        let crc = crc32fast::hash(&forged[..n - CRC_LEN]);
+        forged[n - CRC_LEN..n].copy_from_slice(&crc.to_le_bytes());
+        assert_eq!(decode_with(&forged[..n], Some(&k)), Err(FrameError::BadMac));
+        // An unauthenticated frame to a keyed end.
+        let m = encode(&msg, &mut buf).unwrap();
+        assert_eq!(
+            decode_with(&buf[..m], Some(&k)),
+            Err(FrameError::Unauthenticated)
+        );
+        assert!(LinkKey::from_hex("zz").is_err() && LinkKey::from_hex(&"g".repeat(64)).is_err());
+        assert_eq!(
+            std::format!("{k:?}"),
+            "LinkKey(..)",
+            "a key is never printed"
+        );
+    }
+
+    #[test]
     fn frame_lengths_match_the_table() {
         assert_eq!(MsgType::Sensors.frame_len(), 60);
         assert_eq!(MsgType::Command.frame_len(), 32);
         assert_eq!(MsgType::ResetWatchdog.frame_len(), MIN_FRAME_LEN);
-        assert_eq!(MAX_FRAME_LEN, 60);
+        assert_eq!(MAX_FRAME_LEN, 60 + MAC_LEN);
+        assert_eq!(MsgType::Step.frame_len(), 30);
+        assert_eq!(MsgType::Config.frame_len(), 26);
     }
 
     #[test]

@@ -10,7 +10,7 @@
 //!   before its first frame, re-read every tick so the schedule follows the device's clock.
 //!   Deadlines whose whole period has passed are skipped, never caught up in a burst, and
 //!   logged as `missed` rows; an executed tick that ends after the next deadline is an
-//!   overrun; [`RunOptions::max_consecutive_overruns`] overrun-or-missed ticks in a row raise
+//!   overrun; [`SafetyLimits::max_consecutive_overruns`] overrun-or-missed ticks in a row raise
 //!   [`SafetyFault::Overruns`]. On the stepped clock no tick is late, missed or overrun.
 //! - **The cycle**: `read -> safety -> update -> safety -> write`: the backend's sample, the
 //!   [`SafetyMonitor`]'s check of the reading, the controller's update (also for a stale
@@ -47,11 +47,9 @@ use std::vec::Vec;
 /// Manager options.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RunOptions {
-    /// Safety limits (see [`SafetyLimits::from_config`] for the defaults of an actuator).
+    /// Safety limits (see [`SafetyLimits::from_config`] for the defaults of an actuator), the
+    /// overrun limit ([`SafetyLimits::max_consecutive_overruns`]) among them.
     pub limits: SafetyLimits,
-    /// Consecutive overrun or missed ticks that raise [`SafetyFault::Overruns`]; 0 disables
-    /// the check. Default [`DEFAULT_MAX_CONSECUTIVE_OVERRUNS`].
-    pub max_consecutive_overruns: u32,
     /// For a backend with its own clock ([`Backend::epoch`]): how long before the device's
     /// frame is due each tick starts, so the read waits for it and the command answers within
     /// the device's command window. Default 200 µs (the window is 500 µs; the UDP read polls
@@ -65,16 +63,11 @@ pub struct RunOptions {
     pub realtime_priority: Option<u8>,
 }
 
-/// Default [`RunOptions::max_consecutive_overruns`]: 10 ticks (10 ms at 1 kHz, twice the
-/// device watchdog's default timeout).
-pub const DEFAULT_MAX_CONSECUTIVE_OVERRUNS: u32 = 10;
-
 impl RunOptions {
     /// The defaults with these limits.
     pub fn new(limits: SafetyLimits) -> Self {
         RunOptions {
             limits,
-            max_consecutive_overruns: DEFAULT_MAX_CONSECUTIVE_OVERRUNS,
             lead: Duration::from_micros(200),
             realtime_priority: None,
         }
@@ -346,7 +339,7 @@ pub fn run_into<B: Backend + ?Sized>(
         drop(guard);
         return Ok(summary);
     }
-    let mut schedule = Schedule::new(dt, opts.lead, opts.max_consecutive_overruns);
+    let mut schedule = Schedule::new(dt, opts.lead, opts.limits.max_consecutive_overruns);
     let epoch = |g: &SafeStop<'_, B>, c: &dyn Clock| g.0.epoch().and_then(|e| c.since_origin(e));
     schedule.start = clock.now();
     schedule.follow(epoch(&guard, clock));
@@ -382,7 +375,7 @@ pub fn run_into<B: Backend + ?Sized>(
                 // The loop cannot keep time: stop before running another late tick.
                 let f = monitor.raise(SafetyFault::Overruns {
                     consecutive,
-                    limit: opts.max_consecutive_overruns,
+                    limit: opts.limits.max_consecutive_overruns,
                 });
                 summary.fault = Some(f);
                 summary.faults.push(k, FaultCause::Safety(f));

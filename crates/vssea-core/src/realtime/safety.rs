@@ -78,7 +78,21 @@ pub struct SafetyLimits {
     /// the device watchdog's 5 ms ([`DEFAULT_WATCHDOG_US`](crate::link::protocol::DEFAULT_WATCHDOG_US))
     /// at 1 kHz.
     pub max_missed_reads: u32,
+    /// Consecutive ticks that overran or missed their deadline before the loop counts as
+    /// unable to keep its period ([`SafetyFault::Overruns`]); 0: never (a PC busy with other
+    /// work, a bench where the device's watchdog is the guard). Default 10 (10 ms at 1 kHz,
+    /// twice the device watchdog's default timeout). Only the wall clock has late ticks.
+    #[cfg_attr(feature = "serde", serde(default = "default_max_overruns"))]
+    pub max_consecutive_overruns: u32,
 }
+
+#[cfg(feature = "serde")]
+fn default_max_overruns() -> u32 {
+    DEFAULT_MAX_CONSECUTIVE_OVERRUNS
+}
+
+/// Default [`SafetyLimits::max_consecutive_overruns`].
+pub const DEFAULT_MAX_CONSECUTIVE_OVERRUNS: u32 = 10;
 
 /// The factor over the nominal speeds in the default speed and encoder-jump limits (see
 /// [`SafetyLimits::max_encoder_jump`] for why 16: the paper's experiments reach 10.5x in the
@@ -110,6 +124,7 @@ impl SafetyLimits {
                 per_tick(config.motor2.max_speed, e.motor2_ppr).max(2),
             ],
             max_missed_reads: 5,
+            max_consecutive_overruns: DEFAULT_MAX_CONSECUTIVE_OVERRUNS,
         };
         limits.validate()?;
         Ok(limits)
@@ -151,6 +166,12 @@ impl SafetyLimits {
             "limits.max_missed_reads",
             f64::from(self.max_missed_reads),
             1.0,
+            1e6,
+        )?;
+        check(
+            "limits.max_consecutive_overruns",
+            f64::from(self.max_consecutive_overruns),
+            0.0,
             1e6,
         )?;
         Ok(())

@@ -14,7 +14,7 @@ use std::time::Duration;
 use vssea_core::control::Commands;
 use vssea_core::fault::SetupError;
 use vssea_core::link::host::UdpHardware;
-use vssea_core::link::protocol::{DeviceStatus, SensorDecoder, SensorFrame};
+use vssea_core::link::protocol::{DeviceStatus, LinkKey, SensorDecoder, SensorFrame};
 use vssea_core::link::LinkClock;
 use vssea_core::map::TorqueMap as CoreMap;
 use vssea_core::plant::hardware::{Backend, BackendError, Reading, SimulatedHardware};
@@ -197,7 +197,9 @@ impl Which<'_> {
 }
 
 /// Choose the backend `backend` names: `"sim"` (then `sim()` builds the simulated actuator),
-/// a dict `{"address": "HOST:PORT", "read_timeout": s}` (a UDP device on `clock`), or a Python
+/// a dict `{"address": "HOST:PORT", "read_timeout": s, "key": hex or None,
+/// "watchdog_timeout_us": µs or None}` (a UDP device on `clock`, with the link's shared key,
+/// asking the device for that watchdog timeout), or a Python
 /// driver object (`read(counts, currents)`, `write(currents, enable)`). `decoder` turns the
 /// driver's and the device's raw counts into the loop's units; `dt` is the device's period.
 pub(crate) fn select<'a>(
@@ -228,16 +230,43 @@ pub(crate) fn select<'a>(
             }
             .into());
         }
+        let key = match d.get_item("key").map_err(Error)? {
+            Some(v) if !v.is_none() => {
+                let hex: String = v.extract().map_err(Error)?;
+                Some(LinkKey::from_hex(&hex)?)
+            }
+            _ => None,
+        };
+        let watchdog: Option<u32> = match d.get_item("watchdog_timeout_us").map_err(Error)? {
+            Some(v) if !v.is_none() => {
+                let us: f64 = v.extract().map_err(Error)?;
+                if !(us.is_finite() && (1.0..=1e7).contains(&us)) {
+                    return Err(SetupError::OutOfRange {
+                        name: "link.watchdog_timeout_us",
+                        value: us,
+                        min: 1.0,
+                        max: 1e7,
+                    }
+                    .into());
+                }
+                Some(us.round() as u32)
+            }
+            _ => None,
+        };
         let mut hw = py
             .detach(|| {
-                UdpHardware::connect(
+                UdpHardware::connect_with(
                     address.as_str(),
                     decoder,
                     clock,
                     Duration::from_secs_f64(timeout),
+                    key,
                 )
             })
             .map_err(|e| Error(PyOSError::new_err(format!("{address}: {e}"))))?;
+        if let Some(us) = watchdog {
+            hw.request_watchdog_timeout(us);
+        }
         // The device runs at the run's period: the wall-clock prepare() takes the device's
         // phase from frame arrivals spaced by it.
         hw.set_period(Duration::from_secs_f64(dt));

@@ -93,6 +93,14 @@ fn section_from_py<T: serde::de::DeserializeOwned>(
         .transpose()
 }
 
+/// A section of changes from Python (None or absent: no section).
+fn changes_or_none(value: Option<&Bound<'_, PyAny>>, name: &str) -> R<Option<toml::Table>> {
+    match value.filter(|v| !v.is_none()) {
+        Some(v) => super::convert::changes(Some(v), name).map(Some),
+        None => Ok(None),
+    }
+}
+
 /// A bench's device configuration (`vssea_core::link::device::DeviceConfig`): the actuator
 /// (`actuator_file`, relative to the file's directory, or an inline `[actuator]`), `[link]`
 /// (`address`, `period_us`, `read_timeout_us`, `watchdog_timeout_us`), and optional
@@ -121,11 +129,13 @@ impl PyDeviceConfig {
 impl PyDeviceConfig {
     /// A device configuration in code. `actuator`: an `ActuatorConfig` (inline) or
     /// `actuator_file` (a TOML path, relative to `base_dir`, default the working directory):
-    /// exactly one. The link defaults are the paper bench's 1 ms period, a 0.8 ms read timeout
-    /// and the 5 ms device watchdog. `calibration`, `limits`, `homing`: complete sections (dicts)
-    /// or None for the defaults.
+    /// exactly one. The link defaults are the paper bench's 1 ms period and a 0.8 ms read
+    /// timeout; `watchdog_timeout_us` (µs) is what the host asks the device for at the start of
+    /// each session (None: the device keeps its own); `key` (64 hex digits) or `key_file`: the
+    /// shared key of authenticated frames. `calibration`: a complete section (dict) or None
+    /// (nominal); `limits`, `homing`: the changes to their defaults (dicts), or None.
     #[new]
-    #[pyo3(signature = (address, *, actuator=None, actuator_file=None, period_us=1000, read_timeout_us=800, watchdog_timeout_us=5000, calibration=None, limits=None, homing=None, base_dir=None))]
+    #[pyo3(signature = (address, *, actuator=None, actuator_file=None, period_us=1000, read_timeout_us=800, watchdog_timeout_us=None, key=None, key_file=None, calibration=None, limits=None, homing=None, base_dir=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         address: String,
@@ -133,7 +143,9 @@ impl PyDeviceConfig {
         actuator_file: Option<String>,
         period_us: u64,
         read_timeout_us: u64,
-        watchdog_timeout_us: u64,
+        watchdog_timeout_us: Option<u64>,
+        key: Option<String>,
+        key_file: Option<String>,
         calibration: Option<&Bound<'_, PyAny>>,
         limits: Option<&Bound<'_, PyAny>>,
         homing: Option<&Bound<'_, PyAny>>,
@@ -146,20 +158,16 @@ impl PyDeviceConfig {
                 period_us,
                 read_timeout_us,
                 watchdog_timeout_us,
+                key,
+                key_file,
             },
             actuator: actuator.map(|a| a.0),
             calibration: calibration
                 .filter(|c| !c.is_none())
                 .map(|c| from_py!(c, "calibration"))
                 .transpose()?,
-            limits: limits
-                .filter(|c| !c.is_none())
-                .map(|c| from_py!(c, "limits"))
-                .transpose()?,
-            homing: homing
-                .filter(|c| !c.is_none())
-                .map(|c| from_py!(c, "homing"))
-                .transpose()?,
+            limits: changes_or_none(limits, "limits")?,
+            homing: changes_or_none(homing, "homing")?,
         };
         inner.validate()?;
         Ok(PyDeviceConfig {
@@ -271,7 +279,7 @@ impl PyDeviceConfig {
         self.set_checked(next)
     }
 
-    /// `[limits]` (host safety limits, complete) or None (from the actuator).
+    /// `[limits]`: the changes to the actuator's default safety limits (a dict), or None.
     #[getter]
     fn limits<'py>(&self, py: Python<'py>) -> R<Option<Bound<'py, PyAny>>> {
         section_to_py(py, &self.inner.limits)
@@ -280,11 +288,11 @@ impl PyDeviceConfig {
     #[setter]
     fn set_limits(&mut self, value: Option<&Bound<'_, PyAny>>) -> R<()> {
         let mut next = self.inner.clone();
-        next.limits = section_from_py(value, "limits")?;
+        next.limits = changes_or_none(value, "limits")?;
         self.set_checked(next)
     }
 
-    /// `[homing]` (complete) or None (the defaults).
+    /// `[homing]`: the changes to the default homing settings (a dict), or None.
     #[getter]
     fn homing<'py>(&self, py: Python<'py>) -> R<Option<Bound<'py, PyAny>>> {
         section_to_py(py, &self.inner.homing)
@@ -293,7 +301,7 @@ impl PyDeviceConfig {
     #[setter]
     fn set_homing(&mut self, value: Option<&Bound<'_, PyAny>>) -> R<()> {
         let mut next = self.inner.clone();
-        next.homing = section_from_py(value, "homing")?;
+        next.homing = changes_or_none(value, "homing")?;
         self.set_checked(next)
     }
 
@@ -318,6 +326,10 @@ impl PyDeviceConfig {
         set("limits", to_py(py, serde_json::to_string(&d.limits))?)?;
         set("homing", to_py(py, serde_json::to_string(&d.homing))?)?;
         set("link", to_py(py, serde_json::to_string(&d.link))?)?;
+        let key = d
+            .key
+            .map(|k| k.0.iter().map(|b| format!("{b:02x}")).collect::<String>());
+        out.set_item("key", key).map_err(Error)?;
         Ok(out)
     }
 

@@ -209,6 +209,8 @@ pub(crate) fn stats_dict<'py>(py: Python<'py>, s: &LinkStats) -> PyResult<Bound<
         ("steps_received", s.steps_received),
         ("peer_timeouts", s.peer_timeouts),
         ("foreign", s.foreign),
+        ("bad_mac", s.bad_mac),
+        ("jumped", s.jumped),
     ] {
         d.set_item(k, v)?;
     }

@@ -142,9 +142,11 @@ impl EmulatorHandle {
     /// emulator's thread under SCHED_FIFO at this priority (1 ..= 99; refused without the
     /// privilege, reported in `result()["realtime"]`). `clock`: `"wall"` (real time, the
     /// default) or `"stepped"` (virtual time in lockstep with the host, `peer_timeout` s the
-    /// silence after which a host counts as gone).
+    /// silence after which a host counts as gone). `session_timeout` s: on the wall clock, how
+    /// long a silent host keeps its session locked. `key`: 64 hex digits, the shared key of
+    /// authenticated frames (None: unauthenticated).
     #[new]
-    #[pyo3(signature = (config, map, spec, address, watchdog_us, command_window_us, seconds=None, sensor_faults=None, command_faults=None, encoder_offset=None, hold_until_enabled=false, realtime_priority=None, clock="wall", peer_timeout=10.0))]
+    #[pyo3(signature = (config, map, spec, address, watchdog_us, command_window_us, seconds=None, sensor_faults=None, command_faults=None, encoder_offset=None, hold_until_enabled=false, realtime_priority=None, clock="wall", peer_timeout=10.0, session_timeout=0.5, key=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -162,10 +164,24 @@ impl EmulatorHandle {
         realtime_priority: Option<&Bound<'_, PyAny>>,
         clock: &str,
         peer_timeout: f64,
+        session_timeout: f64,
+        key: Option<String>,
     ) -> R<Self> {
         let realtime_priority =
             convert::realtime_priority("emulator.realtime_priority", realtime_priority)?;
         let clock = convert::link_clock(clock, peer_timeout)?;
+        if !(session_timeout.is_finite() && (1e-3..=3600.0).contains(&session_timeout)) {
+            return Err(vssea_core::fault::SetupError::OutOfRange {
+                name: "emulator.session_timeout",
+                value: session_timeout,
+                min: 1e-3,
+                max: 3600.0,
+            }
+            .into());
+        }
+        let key = key
+            .map(|k| vssea_core::link::protocol::LinkKey::from_hex(&k))
+            .transpose()?;
         let encoder_offset = encoder_offset.unwrap_or([0; 3]);
         let parsed: ScenarioSpec = serde_json::from_str(spec).map_err(|e| {
             Error(crate::sim::ScenarioError::new_err(format!(
@@ -198,6 +214,8 @@ impl EmulatorHandle {
             hold_until_enabled,
             realtime_priority,
             clock,
+            session_timeout: Duration::from_secs_f64(session_timeout),
+            key,
             ..EmulatorOptions::default()
         };
         let stop = Arc::new(AtomicBool::new(false));

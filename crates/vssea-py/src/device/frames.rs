@@ -12,7 +12,7 @@ use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use vssea_core::link::protocol::{
-    self, CommandFlags, CommandFrame, DeviceStatus, Message, MsgType, Payload,
+    self, CommandFlags, CommandFrame, DeviceStatus, LinkKey, Message, MsgType, Payload,
     SensorFrame, MAX_FRAME_LEN,
 };
 
@@ -28,6 +28,7 @@ pub(crate) fn type_name(kind: MsgType) -> &'static str {
         MsgType::ResetWatchdog => "watchdog_reset",
         MsgType::Step => "step",
         MsgType::Release => "release",
+        MsgType::Config => "config",
     }
 }
 
@@ -82,7 +83,7 @@ fn message_from_dict(d: &Bound<'_, PyDict>) -> R<Message> {
     let kind: String = field(
         d,
         "type",
-        "one of \"sensors\", \"command\", \"watchdog_reset\", \"step\", \"release\"",
+        "one of \"sensors\", \"command\", \"watchdog_reset\", \"step\", \"release\", \"config\"",
     )?;
     let seq: u32 = field(d, "seq", "an int in [0, 2^32 - 1]")?;
     let timestamp_us: u64 = field_or(d, "timestamp_us", "an int in [0, 2^64 - 1], µs", 0)?;
@@ -99,10 +100,13 @@ fn message_from_dict(d: &Bound<'_, PyDict>) -> R<Message> {
         }),
         "watchdog_reset" => Payload::ResetWatchdog,
         "step" => Payload::Step(field(d, "period", "an int in [0, 2^64 - 1]")?),
+        "config" => Payload::Config {
+            watchdog_timeout_us: field(d, "watchdog_timeout_us", "an int in [1, 10^7], µs")?,
+        },
         "release" => Payload::Release,
         other => {
             return Err(perr(format!(
-                "frame field \"type\" = {other:?}: expected one of \"sensors\", \"command\", \"watchdog_reset\", \"step\", \"release\""
+                "frame field \"type\" = {other:?}: expected one of \"sensors\", \"command\", \"watchdog_reset\", \"step\", \"release\", \"config\""
             )))
         }
     };
@@ -130,15 +134,29 @@ fn message_to_dict<'py>(py: Python<'py>, m: &Message) -> PyResult<Bound<'py, PyD
             d.set_item("flags", c.flags.0)?;
         }
         Payload::Step(k) => d.set_item("period", k)?,
+        Payload::Config {
+            watchdog_timeout_us,
+        } => d.set_item("watchdog_timeout_us", watchdog_timeout_us)?,
         Payload::ResetWatchdog | Payload::Release => {}
     }
     Ok(d)
 }
 
-/// Encode one frame (a dict, see the module docs) to its wire bytes. Raises `ProtocolError`
-/// for a missing or ill-typed field, a non-finite or out-of-range current or reserved bits.
+/// A link key from 64 hex digits (None: unauthenticated).
+fn key_arg(key: Option<&str>) -> R<Option<LinkKey>> {
+    Ok(key.map(LinkKey::from_hex).transpose()?)
+}
+
+/// Encode one frame (a dict, see the module docs) to its wire bytes, authenticated with `key`
+/// (64 hex digits) if one is given. Raises `ProtocolError` for a missing or ill-typed field, a
+/// non-finite or out-of-range current or reserved bits.
 #[pyfunction]
-fn encode_frame<'py>(py: Python<'py>, frame: &Bound<'py, PyAny>) -> R<Bound<'py, PyBytes>> {
+#[pyo3(signature = (frame, key=None))]
+fn encode_frame<'py>(
+    py: Python<'py>,
+    frame: &Bound<'py, PyAny>,
+    key: Option<&str>,
+) -> R<Bound<'py, PyBytes>> {
     let d = frame.cast::<PyDict>().map_err(|_| {
         Error(PyTypeError::new_err(format!(
             "a frame is a dict, got {}",
@@ -150,15 +168,17 @@ fn encode_frame<'py>(py: Python<'py>, frame: &Bound<'py, PyAny>) -> R<Bound<'py,
     })?;
     let m = message_from_dict(d)?;
     let mut buf = [0u8; MAX_FRAME_LEN];
-    let n = protocol::encode(&m, &mut buf)?;
+    let n = protocol::encode_with(&m, key_arg(key)?.as_ref(), &mut buf)?;
     Ok(PyBytes::new(py, &buf[..n]))
 }
 
-/// Decode one datagram (exactly one frame) to a dict. Raises `ProtocolError` with the core's
-/// reason (bad magic, version, truncated, trailing bytes, bad CRC, unknown type, values).
+/// Decode one datagram (exactly one frame) to a dict, checking its MAC with `key` (64 hex
+/// digits) if one is given. Raises `ProtocolError` with the core's reason (bad magic, version,
+/// truncated, trailing bytes, bad CRC, unknown type, authentication, values).
 #[pyfunction]
-fn decode_frame<'py>(py: Python<'py>, data: &[u8]) -> R<Bound<'py, PyDict>> {
-    let m = protocol::decode(data)?;
+#[pyo3(signature = (data, key=None))]
+fn decode_frame<'py>(py: Python<'py>, data: &[u8], key: Option<&str>) -> R<Bound<'py, PyDict>> {
+    let m = protocol::decode_with(data, key_arg(key)?.as_ref())?;
     message_to_dict(py, &m).map_err(Error)
 }
 
@@ -180,6 +200,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
             MsgType::ResetWatchdog,
             MsgType::Step,
             MsgType::Release,
+            MsgType::Config,
         ]
         .iter()
         .map(|k| (type_name(*k), *k as u8, k.frame_len()))

@@ -219,6 +219,7 @@ fn summary_dict<'py>(
     if let Which::Udp(hw) = which {
         let link = convert::stats_dict(py, &hw.stats())?;
         link.set_item("device_status", hw.device_status().0)?;
+        link.set_item("device_watchdog_us", hw.device_watchdog_us())?;
         d.set_item("link", link)?;
     }
     Ok(d)
@@ -240,7 +241,7 @@ fn run_options(
     cfg: &CoreConfig,
     dt: f64,
     limits: Option<&Bound<'_, PyAny>>,
-    max_consecutive_overruns: u32,
+    max_consecutive_overruns: Option<u32>,
     realtime_priority: Option<u8>,
 ) -> R<RunOptions> {
     let l = overlay(
@@ -248,9 +249,12 @@ fn run_options(
         &convert::changes(limits, "limits")?,
         "limits",
     )?;
+    let mut l = l;
+    if let Some(m) = max_consecutive_overruns {
+        l.max_consecutive_overruns = m;
+    }
     l.validate()?;
     Ok(RunOptions {
-        max_consecutive_overruns,
         realtime_priority,
         ..RunOptions::new(l)
     })
@@ -282,8 +286,9 @@ type RunOutput<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>, Option<PyE
 
 /// Run the controller and references of scenario `spec` (JSON) for its duration against
 /// `backend`: `"sim"` (the simulated actuator of the spec, in process), a Python driver object
-/// (see `vssea.device`) or `{"address": "HOST:PORT", "read_timeout": s}` (the UDP device; a
-/// fresh host socket per run; the summary gets the host's `link` counters). `clock`: `"wall"`
+/// (see `vssea.device`) or `{"address": "HOST:PORT", "read_timeout": s, "key": hex or None,
+/// "watchdog_timeout_us": µs or None}` (the UDP device; a fresh host socket per run; the
+/// summary gets the host's `link` counters). `clock`: `"wall"`
 /// (real time on absolute deadlines; a UDP device on its own clock) or `"stepped"` (virtual
 /// time; a UDP device on the stepped link clock, `peer_timeout` s the silence that means it is
 /// gone). `calibration` and `limits`: dicts of changes to the nominal calibration and to the
@@ -296,7 +301,7 @@ type RunOutput<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>, Option<PyE
 /// past `summary["rows"]` are NaN), `summary` a dict (counts, stop reason, fault, timing, fault
 /// log), `error` the exception that stopped the run (KeyboardInterrupt, observer, driver).
 #[pyfunction]
-#[pyo3(signature = (config, map, spec, backend, calibration=None, clock="wall", spin_us=100.0, limits=None, max_consecutive_overruns=10, observer=None, interval=0.05, stop=None, realtime_priority=None, peer_timeout=10.0, wire_precision=false))]
+#[pyo3(signature = (config, map, spec, backend, calibration=None, clock="wall", spin_us=100.0, limits=None, max_consecutive_overruns=None, observer=None, interval=0.05, stop=None, realtime_priority=None, peer_timeout=10.0, wire_precision=false))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn run_device<'py>(
     py: Python<'py>,
@@ -308,7 +313,7 @@ pub(crate) fn run_device<'py>(
     clock: &str,
     spin_us: f64,
     limits: Option<&Bound<'py, PyAny>>,
-    max_consecutive_overruns: u32,
+    max_consecutive_overruns: Option<u32>,
     observer: Option<Py<PyAny>>,
     interval: f64,
     stop: Option<PyRef<'py, StopFlag>>,
@@ -424,7 +429,8 @@ type CalOutput<'py> = (Bound<'py, PyAny>, Bound<'py, PyDict>, Bound<'py, PyDict>
 /// gear and link zero, roller homing against the end stop, motor-2 zero), hosted by the run
 /// manager against `backend`: `"sim"` (the simulated actuator of the scenario spec `world`,
 /// JSON; `map` for the map spring; `encoder_offset` adds power-up offsets to its raw counts),
-/// a Python driver, or `{"address", "read_timeout"}` (a UDP device). `calibration`, `homing`,
+/// a Python driver, or `{"address", "read_timeout", "key", "watchdog_timeout_us"}` (a UDP
+/// device). `calibration`, `homing`,
 /// `limits`: dicts of changes to the nominal calibration (its scales; the zero offsets are
 /// found), the default homing settings and the default safety limits. `dt` is the control
 /// period, s; `clock` as for `run_device`.
@@ -471,7 +477,7 @@ pub(crate) fn calibrate_device<'py>(
     }
     let link_clock = convert::link_clock(clock, peer_timeout)?;
     let choice = clock_choice(link_clock, 100.0, dt)?;
-    let opts = run_options(&cfg, dt, limits, 10, None)?;
+    let opts = run_options(&cfg, dt, limits, None, None)?;
     let parsed: Option<ScenarioSpec> = match world {
         Some(text) => {
             Some(serde_json::from_str(text).map_err(|e| super::json_err("world spec", e))?)
