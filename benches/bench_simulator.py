@@ -4,7 +4,7 @@ the default 256 x 256 torque map), in one process, in interleaved rounds (median
 What runs in each round, on the same scenario (Eq. 13 link PID tracking a 1 - cos trajectory
 while the stiffness loop modulates the stiffness, a sinusoidal load, sensor noise on):
 
-1. ``vssea.Simulator.run`` with the map spring: the figure issue 3 sets a target for
+1. ``vssea.Simulator.run`` with the map spring: the figure the README sets a target for
    (<= 10 ms per 10 s simulated, >= 1000x real time).
 2. ``vssea._core.run_scenario`` on the same spec JSON: the call without the Python layer
    (spec building, encoding, result wrapping); the difference is the Python overhead.

@@ -1,4 +1,4 @@
-"""vssea's simulator against what a user would pick instead (issue 6), in one process.
+"""vssea's simulator against what a user would pick instead, in one process.
 
 The scenario (``benches/peers/model.py``): Eq. 13's link-position PID at 1 kHz with the paper's gains
 (Kp 5000, Kd 95, Ki 35, output-referred), RK4 at 0.1 ms, 10 s, soft (21 Nm/rad) and stiff

@@ -1,4 +1,4 @@
-"""The trajectory-agreement claims of ``benches/compare_peers.py`` (issue 6), on a short run: every
+"""The trajectory-agreement claims of ``benches/compare_peers.py``, on a short run: every
 peer (a numpy RK4, scipy ``solve_ivp`` between control ticks, MuJoCo's RK4 when it is installed, the
 map spring through MuJoCo's passive callback) drives the same plant with vssea's controller and
 follows vssea's trajectory; simple-pid on vssea's measurements gives vssea's PID output."""

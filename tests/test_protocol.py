@@ -116,7 +116,12 @@ DOC_FRAMES = [
     ),
     P.CommandFrame(seq=1000, timestamp_us=1_000_410, currents=(0.75, -0.125), enable=True),
     P.WatchdogReset(seq=1001, timestamp_us=1_000_900),
+    P.Step(seq=5, period=3),
+    P.Release(seq=1002, timestamp_us=1_001_000),
+    P.Config(seq=1, watchdog_timeout_us=50_000),
 ]
+#: The command above, authenticated with this key (the last dump).
+DOC_KEY = "5a" * 32
 DOCS = pathlib.Path(__file__).resolve().parent.parent / "docs" / "protocol.md"
 
 
@@ -124,6 +129,8 @@ def _doc_dumps() -> str:
     parts = []
     for f in DOC_FRAMES:
         parts.append(f"`{f!r}`:\n\n```text\n{P.hexdump(P.encode(f))}\n```\n")
+    f = DOC_FRAMES[1]
+    parts.append(f"`{f!r}` with the key `{DOC_KEY[:8]}...`:\n\n```text\n{P.hexdump(P.encode(f, DOC_KEY))}\n```\n")
     return "\n".join(parts)
 
 

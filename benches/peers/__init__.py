@@ -1,2 +1,2 @@
-"""Peers of vssea's simulator for ``benches/compare_peers.py`` (issue 6): the same plant and
+"""Peers of vssea's simulator for ``benches/compare_peers.py``: the same plant and
 controller written as a user of numpy, scipy or MuJoCo would write them."""

@@ -1,6 +1,6 @@
 """The comparison scenario and what every peer shares: the plant's parameters, the controller.
 
-The scenario (issue 6): Eq. 13's link-position PID at 1 kHz with the paper's gains (Kp 5000 Nm/rad,
+The scenario: Eq. 13's link-position PID at 1 kHz with the paper's gains (Kp 5000 Nm/rad,
 Ki 35 Nm/(rad s), Kd 95 Nm s/rad, referred to the gear output), 10 RK4 substeps of 0.1 ms per tick,
 10 s, soft (21 Nm/rad) and stiff (985 Nm/rad). The reference is a smooth ``1 - cos`` move of the link
 (0.25 rad at 0.5 Hz from 0.5 s) and a 2 Nm load steps on at 5 s: the drivers never saturate, the

@@ -466,7 +466,8 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         c = r.get(f"injected_{side}", {})
         if any(v for k, v in c.items() if k != "frames"):
             injected += f"; injected into {side}: " + ", ".join(f"{k} {v}" for k, v in c.items())
-    world = f"world clock held {r.get('held_periods', 0)} periods; " if emu.hold_until_enabled else ""
+    held = emu.hold_until_enabled and emu.clock == "wall"
+    world = f"world clock held {r.get('held_periods', 0)} periods; " if held else ""
     sched = f"; scheduling: {r['realtime_reason']}" if r.get("realtime", "not_requested") != "not_requested" else ""
     print(
         f"vssea emulator: {r.get('periods', 0)} periods; {stats}; {wd}; {world}sessions {r.get('sessions', 0)}; "
@@ -648,10 +649,12 @@ def _parser() -> argparse.ArgumentParser:
 
     em = sub.add_parser(
         "emulate",
-        help="run the simulated actuator behind the device protocol on UDP in real time (prints its address first)",
+        help="run the simulated actuator behind the device protocol on UDP (prints its address first)",
         description="The device emulator: the simulated actuator behind the wire protocol (docs/protocol.md) "
-        "on UDP, 1 kHz on absolute deadlines, with the device watchdog. The first line is "
-        "'vssea emulator on HOST:PORT'. Ctrl-C or SIGTERM stop it (exit code 0) and print the link counters.",
+        "on UDP with the device watchdog: on the wall clock at its own 1 kHz on absolute deadlines, on the stepped "
+        "clock (--clock stepped) a period whenever its host asks (virtual time). The first line is "
+        "'vssea emulator on HOST:PORT (CLOCK clock)'. Ctrl-C or SIGTERM stop it (exit code 0) and print the link "
+        "counters.",
     )
     em.add_argument("--addr", default="127.0.0.1:5005", help="address to bind, HOST:PORT (default 127.0.0.1:5005; port 0: any)")
     em.add_argument("--seconds", type=float, default=0.0, help="stop after this many seconds (default 0: until stopped)")

@@ -1,4 +1,4 @@
-//! Criterion benches of the loop (issue 3 targets): one control tick (sensors -> PID ->
+//! Criterion benches of the loop (the README's targets): one control tick (sensors -> PID ->
 //! command) <= 100 ns; one closed-loop millisecond (control tick + 10 RK4 substeps with map
 //! lookups) <= 1 us; 10 s simulated (scenario runner, every channel recorded) <= 10 ms.
 //! After the criterion groups, a latency report: p99.9 and max of the closed-loop tick over

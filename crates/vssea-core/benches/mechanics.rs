@@ -1,4 +1,4 @@
-//! Criterion benches of the mechanics core (issue 2 targets in the README):
+//! Criterion benches of the mechanics core (the speed targets in the README):
 //! `tip_load` <= 1 us, one LDM point <= 2 us, 256 x 256 map build <= 0.3 s, a lookup with
 //! stiffness <= 25 ns (`map/lookup torque+stiffness`; the full lookup adds the axial force).
 //! Inputs are seeded (SplitMix64) and cycled so every iteration sees a different point.

@@ -1,5 +1,5 @@
 //! Errors and faults of the control loop: small `Copy` values, no strings, no allocation
-//! (STYLE habits 4 and 9).
+//! (what a loop on any target can return and test without allocating).
 //!
 //! - [`SetupError`]: a constructor (plant, sensors, controller, scenario) refused its
 //!   arguments. Returned once, before the loop runs.

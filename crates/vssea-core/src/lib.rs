@@ -4,7 +4,9 @@
 //! Sariyildiz et al. ("Design and Control of a Novel Variable Stiffness Series Elastic
 //! Actuator"; equation numbers below are the paper's).
 //!
-//! The folders are the layers, each using only those above it:
+//! The folders are the layers, in order from the mechanism up; a layer uses those before it
+//! (and `link::protocol`'s plain data types: the calibration and the device status a reading
+//! carries):
 //!
 //! - [`mechanism`]: the leaf as an elastica (Eqs. 5-7, the roller contact) and the variable
 //!   stiffness mechanism (the paper's small deflection model, Eqs. 8, 9, 11, and the large one).
@@ -13,7 +15,7 @@
 //! - [`plant`]: the three-body dynamics of Eq. 1, the sensors, the hardware interfaces.
 //! - [`control`]: the PIDs of Eqs. 12-14, the stiffness loop, references, calibration.
 //! - [`sim`]: scenarios (an experiment as plain data) run in virtual time.
-//! - [`realtime`]: the runner on absolute deadlines, the host's safety monitor, scheduling.
+//! - [`realtime`]: the manager on absolute deadlines, the host's safety monitor, scheduling.
 //! - [`link`]: the wire protocol, the UDP host and device emulator, the bench's device file.
 //!
 //! The crate is `#![no_std]`; the `alloc` feature adds owning map tables, `std` adds map

@@ -1,4 +1,4 @@
-//! Contract: the loop parts build and link without `std` (STYLE habit 2).
+//! Contract: the loop parts build and link without `std` (what a firmware loop embeds).
 //!
 //! Builds `tests/nostd-consumer`, a `#![no_std]` static library with its own `#[panic_handler]`
 //! that looks up a map from static tables and runs the whole loop (`sim::run_into`: sensors, PIDs,

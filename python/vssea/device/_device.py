@@ -507,7 +507,9 @@ def connect(
     - ``options``: the other :class:`Device` options (``telemetry``, ``log_dir``, ``homing``, ...).
 
     Nothing is sent until a run or a calibration starts; each then announces the host with a
-    disabling zero-current command and waits (up to 2 s) for the device's first frame.
+    disabling zero-current command: on the wall clock it waits for the device's first frame (up
+    to 2 s, resending the announce every 50 ms), on the stepped clock it runs period 0 (up to
+    ``peer_timeout`` s).
     """
     key = _read_key(key, key_file)
     if device_config is not None and not isinstance(device_config, Mapping):
@@ -534,8 +536,8 @@ def connect(
     timeout_us = link.pop("read_timeout_us", 800)
     if link:
         raise ScenarioError(f"device_config.link: unknown key(s) {sorted(link)}; allowed: read_timeout_us")
-    if not (isinstance(timeout_us, int | float) and math.isfinite(timeout_us) and 0 < timeout_us <= 1e7):
-        raise ScenarioError(f"device_config.link.read_timeout_us = {timeout_us!r} is outside the allowed range (0, 1e7]")
+    if not (isinstance(timeout_us, int | float) and math.isfinite(timeout_us) and 1 <= timeout_us <= 1e6):
+        raise ScenarioError(f"device_config.link.read_timeout_us = {timeout_us!r} is outside the allowed range [1, 1e6]")
     options.setdefault("calibration", dc.get("calibration"))
     options.setdefault("limits", dc.get("limits"))
     return Device(_UdpBackend(address, timeout_us * 1e-6, key, watchdog_timeout_us), config, **options)

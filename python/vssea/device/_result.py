@@ -57,9 +57,12 @@ class DeviceResult:
     """Channel name -> its row of :attr:`data`."""
     summary: dict
     """``rows`` (= ``executed + missed``), ``capacity`` (ticks of the scenario), ``executed``,
-    ``missed``, ``overruns``, ``stale_reads``, ``stop`` (``completed``, ``stop_flag``, ``fault``,
-    ``backend``, ``observer``), ``stop_reason``, ``fault``, ``fault_reason``, ``stop_tick``,
-    ``elapsed`` (s), ``backend_error``, ``timing``."""
+    ``missed``, ``overruns``, ``stale_reads``, ``stop`` (``completed``, ``done``,
+    ``controller_failed``, ``stop_flag``, ``fault``, ``backend``, ``observer``), ``stop_reason``,
+    ``fault``, ``fault_reason``, ``stop_tick``, ``elapsed`` (s, on the run's clock), ``clock``
+    (``wall``, ``stepped``), ``virtual_time``, ``stop_confirmed`` (whether the device reported its
+    drivers disabled after the safe stop; None when the backend cannot say), ``realtime``,
+    ``realtime_reason``, ``backend_error``, ``fault_log`` (the core's events), ``timing``."""
     spec: dict
     """The scenario spec that was run."""
     backend: str
@@ -69,7 +72,10 @@ class DeviceResult:
     error: BaseException | None = field(default=None, repr=False)
     """The exception that ended the run (Ctrl-C, the telemetry callback, the driver), if any."""
     link: dict | None = None
-    """UDP link counters of the host side (sent, received, bad_crc, rejected, dropped, missed, send_errors)."""
+    """The host side's UDP link counters (``vssea_core::link::LinkStats``: ``sent``, ``received``,
+    ``bad_crc``, ``rejected``, ``dropped``, ``missed``, ``superseded``, ``send_errors``, ``refused``,
+    ``steps_sent``, ``steps_received``, ``peer_timeouts``, ``bad_mac``, ``jumped``, ...), with
+    ``device_status`` and ``device_watchdog_us`` (the device's answer to a watchdog request)."""
 
     @property
     def units(self) -> dict[str, str]:
@@ -196,8 +202,9 @@ class RunFaulted(_core.VsseaError):
 
     def __init__(self, result: DeviceResult, path: str | None):
         s = result.summary
+        at = f"at tick {s['stop_tick']}" if s.get("stop_tick") is not None else "before its first tick"
         super().__init__(
-            f"run stopped at tick {s.get('stop_tick')} ({s['stop']}): {s['stop_reason']}; zero current sent"
+            f"run stopped {at} ({s['stop']}): {s['stop_reason']}; zero current sent"
             f"{'' if s.get('stop_confirmed') is not False else ' (the device did not confirm it)'}; log saved to {path}"
         )
         self.result, self.path = result, path

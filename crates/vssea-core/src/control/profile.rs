@@ -1,7 +1,7 @@
 //! Time profiles: references, stiffness schedules and load torques as functions of the tick.
 //!
 //! A [`Profile`] is plain `Copy` data (an array profile borrows its samples), evaluated at an
-//! integer tick: `t = tick * dt`, never an accumulated time (STYLE habit 5). Every profile
+//! integer tick: `t = tick * dt`, never an accumulated time (so a run is the same bits at any length). Every profile
 //! returns its value and its time derivative, which the PIDs use as the reference rate of
 //! Eqs. 12-14 (`q_dot_ref`); steps have rate 0 (no derivative kick).
 

@@ -767,7 +767,7 @@ impl Backend for UdpHardware {
         Hardware::write(self, commands);
         if self.stats.send_errors > before {
             // A set-point that cannot be sent was replaced by zero current; the socket may
-            // be gone: the runner stops.
+            // be gone: the manager stops.
             return Err(BackendError::Link { os_error: -1 });
         }
         Ok(())

@@ -1,4 +1,4 @@
-//! The wire protocol between the host (the runner) and the device next to the drivers (a
+//! The wire protocol between the host (the run manager) and the device next to the drivers (a
 //! microcontroller or DAQ bridge to the two current drivers and the three encoders), and the
 //! calibration that turns its raw numbers into the loop's units.
 //!

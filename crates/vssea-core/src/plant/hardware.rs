@@ -1,4 +1,5 @@
-//! The hardware side of the loop: `read -> update -> write` (STYLE habit 4, ros2_control).
+//! The hardware side of the loop: `read -> update -> write` (as ros2_control splits hardware
+//! from controllers, so the same loop runs on a simulation, a device or a firmware target).
 //!
 //! A [`Hardware`] gives sensor samples and takes motor commands; controllers never see the
 //! plant. [`SimulatedHardware`] wraps the [`Plant`] and the [`SensorModel`] so that the same
@@ -9,7 +10,7 @@
 //! commands over `[t_k, t_k+1]` (for the simulation: integrates the plant one tick) and
 //! advances to tick `k + 1`.
 //!
-//! [`Backend`] is the richer interface the real-time runner and the calibration drive: a
+//! [`Backend`] is the richer interface the run manager drives (a scenario's controller, the calibration): a
 //! reading comes with the device status and whether it is a new sample, writes carry the
 //! enable flag, both can fail with a [`BackendError`], and [`Backend::safe_stop`] zeroes the
 //! currents. It is implemented for [`SimulatedHardware`], for the UDP device
@@ -152,7 +153,7 @@ pub struct Reading {
     /// The device status ([`DeviceStatus`] bits).
     pub status: DeviceStatus,
     /// Whether this is a new sample. `false`: none arrived in time, `sensors` repeat the last
-    /// one (the runner then sends nothing and the safety monitor counts a stale reading).
+    /// one (the manager then sends nothing and the safety monitor counts a stale reading).
     pub fresh: bool,
 }
 
@@ -207,7 +208,7 @@ pub enum BackendTiming {
     Stepped,
 }
 
-/// What the real-time runner and the calibration drive: `read -> update -> write` with the
+/// What the run manager drives (a scenario's controller, the calibration): `read -> update -> write` with the
 /// device status, the enable flag, errors and a safe stop. Object safe. Its methods are named
 /// apart from [`Hardware`]'s (`sample`, `apply`) so that both traits can be in scope.
 pub trait Backend {
@@ -223,9 +224,9 @@ pub trait Backend {
     }
 
     /// When the sample for the first tick arrived, if the backend has its own clock (a
-    /// device that sends on its own period). The runner then schedules tick `k` at
+    /// device that sends on its own period). The manager then schedules tick `k` at
     /// `epoch - lead + k dt`, so that each read starts just before the device's frame
-    /// arrives. The runner reads it again every tick, so a backend may refine it as frames
+    /// arrives. The manager reads it again every tick, so a backend may refine it as frames
     /// arrive (the UDP link follows the device's clock that way). Default `None`: the
     /// runner's clock starts after `prepare`.
     #[cfg(feature = "std")]
@@ -234,7 +235,7 @@ pub trait Backend {
     }
 
     /// Sample every sensor for control tick `tick` (once per executed tick; ticks increase,
-    /// gaps are deadlines the runner skipped).
+    /// gaps are deadlines the manager skipped).
     fn sample(&mut self, tick: u64) -> Result<Reading, BackendError>;
 
     /// Apply the current set-points (A) with the drivers enabled (`enable`), or zero current
@@ -254,7 +255,7 @@ pub trait Backend {
 
 impl Backend for SimulatedHardware<'_> {
     /// The simulated actuator in virtual time: each `write` advances the plant one `dt`, so
-    /// a tick the runner skips does not advance it (the reading is always fresh).
+    /// a tick the manager skips does not advance it (the reading is always fresh).
     fn sample(&mut self, _tick: u64) -> Result<Reading, BackendError> {
         let status = DeviceStatus::NONE.with(DeviceStatus::ENABLED, self.enabled);
         Ok(Reading {

@@ -1,5 +1,7 @@
-//! Time as a dependency: the run manager, the emulator's watchdog and calibration take their
-//! time from a [`Clock`] they are given, never from the OS directly.
+//! Time as a dependency: the run manager (and the calibration it hosts) takes its time from a
+//! [`Clock`] it is given, never from the OS directly. The device emulator keeps its own device
+//! time on its link clock (`link::LinkClock`: the time since it was bound on the wall clock,
+//! `periods * period` on the stepped one), which its watchdog reads.
 //!
 //! - [`WallClock`] (feature `std`): real time. Waiting sleeps, then spins the last part (a
 //!   sleep overshoots by tens of µs).

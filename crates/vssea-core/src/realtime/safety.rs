@@ -2,12 +2,14 @@
 //! named faults that lead to a safe stop (zero current, drivers disabled, latched until an
 //! explicit reset). `no_std`, no allocation: the same monitor runs on a host or in firmware.
 //!
-//! [`SafetyMonitor::check_reading`] rejects, in this order: a device status that reports a
-//! trip or a fault (watchdog, driver, encoder, e-stop), a device that stopped being enabled
-//! while the host enables it, too many consecutive stale readings (link loss), a NaN or
-//! infinite value, an encoder jump no motor could make in the time since the last fresh
-//! reading, and a deflection, link speed, measured current or roller position outside its
-//! limit. [`SafetyMonitor::check_command`] rejects a non-finite or over-limit current
+//! [`SafetyMonitor::check_reading`] rejects, in this order: too many consecutive stale
+//! readings (link loss; a stale reading is checked for nothing else), a device status that
+//! reports a trip or a fault (watchdog, driver, encoder, e-stop), a device that stopped being
+//! enabled while the host enables it, a NaN or infinite value, an encoder jump no motor could
+//! make in the time since the last fresh reading, and a deflection, link speed, measured
+//! current or roller position outside its limit (deflection and roller position only when
+//! the controller's [`SafetyScope`] has positions: a calibration runs before they mean
+//! anything). [`SafetyMonitor::check_command`] rejects a non-finite or over-limit current
 //! set-point. The first fault is latched: every later check returns it until
 //! [`SafetyMonitor::reset`].
 //!
@@ -69,7 +71,7 @@ pub struct SafetyLimits {
     /// the model with margin: their peak speeds are motor 1 1776 rad/s = 10.3x its nominal
     /// 171.7 rad/s (fig11_soft_fast; 1084 rad/s = 6.3x in fig10_soft), the link 17.97 rad/s
     /// = 10.5x the nominal output speed, motor 2 321 rad/s = 0.88x its nominal 364 rad/s
-    /// (fig13_fast); `tests/test_device.py` runs them all on the runner's simulated
+    /// (fig13_fast); `tests/test_device.py` runs them all on the run manager's simulated
     /// backend with the defaults. A lost or
     /// corrupted encoder signal (a counter reset, a wrong offset, a dropped bit) jumps by
     /// thousands to millions of counts and is still caught.
@@ -180,7 +182,7 @@ impl SafetyLimits {
 
 /// A named safety fault: what was wrong, with the value and the limit. `Copy`, no strings
 /// built; [`name`](SafetyFault::name) is a stable `snake_case` name, [`code`](SafetyFault::code)
-/// the number logged in the runner's `safety_fault` channel, and `Display` the reason in
+/// the number logged in the run manager's `safety_fault` channel, and `Display` the reason in
 /// plain words.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SafetyFault {
@@ -648,7 +650,7 @@ impl SafetyMonitor {
         Ok(())
     }
 
-    /// Latch a fault found outside the monitor (the runner's overrun count). A fault already
+    /// Latch a fault found outside the monitor (the run manager's overrun count). A fault already
     /// latched stays.
     pub fn raise(&mut self, f: SafetyFault) -> SafetyFault {
         *self.latched.get_or_insert(f)

@@ -14,7 +14,7 @@
 //! old policy and [`RealtimeStatus::Refused`] says so with the error number, so a run always
 //! reports how it was scheduled. Linux throttles real-time threads to 95 % of each second by
 //! default (`/proc/sys/kernel/sched_rt_runtime_us`), so a loop that never sleeps cannot lock
-//! the machine up; the runner and the emulator sleep most of each period anyway.
+//! the machine up; the manager and the emulator sleep most of each period anyway.
 
 // The pthread_getschedparam / pthread_setschedparam calls (and zero-initialised sched_param
 // values) below are the whole unsafe surface; each is a plain POSIX call on the calling thread

@@ -219,7 +219,7 @@ pub struct Summary {
 
 /// Validate a scenario against `config` and set up the loop parts: the simulated actuator
 /// (plant options, wall, sensors, load, initial state) and the controller. The one set-up of
-/// [`run_into`] and [`runner::simulated_backend`](crate::realtime::runner::simulated_backend).
+/// [`run_into`] and [`manager::simulated_backend`](crate::realtime::manager::simulated_backend).
 pub(crate) fn setup<'a>(
     config: &ActuatorConfig,
     map: Option<MapView<'a>>,
