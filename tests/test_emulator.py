@@ -55,7 +55,7 @@ def test_help_and_bad_arguments_are_one_line():
         (["--addr", "127.0.0.1:notaport", "--seconds", "0.1"], "127.0.0.1:notaport"),
         (["--addr", "127.0.0.1:0", "--watchdog-ms", "0", "--seconds", "0.1"], "watchdog_ms = 0"),
         (["--addr", "127.0.0.1:0", "--spring", "linear:-3"], "linear:K"),
-        (["--addr", "127.0.0.1:0", "--experiment", "fig99"], "unknown experiment 'fig99'"),
+        (["--addr", "127.0.0.1:0", "--experiment", "fig99"], 'unknown experiment "fig99"'),
         (["--addr", "127.0.0.1:0", "--seconds", "-1"], "emulator.seconds = -1"),
         (["--addr", "127.0.0.1:0", "--rt-priority", "0"], "emulator.realtime_priority = 0 is outside the allowed range [1, 99]"),
     ):

@@ -55,8 +55,8 @@ def test_run_writes_a_reloadable_run(tmp_path):
         (["run", "fig99"], "unknown experiment"),
         (["run", "fig9", "--set", "bogus=1"], "unknown parameter"),
         (["run", "fig9", "--set", "noequals"], "key=value"),
-        (["run", "fig13", "--mode", "soft"], "takes no mode"),
-        (["run", "fig9", "--set", "load=abc"], "'load' expects a float (Nm)"),
+        (["run", "fig13", "--mode", "soft"], 'has no modes (got "soft")'),
+        (["run", "fig9", "--set", "load=abc"], '"load" expects a number (Nm), got'),
     ],
 )
 def test_bad_arguments_give_one_line(tmp_path, args, message):

@@ -381,6 +381,6 @@ def test_fig14_motor2_current_bounded_and_larger_when_soft(sim, config):
     cont = config["motor2.current_continuous"]
     assert np.max(np.abs(i_soft)) < cont and np.max(np.abs(i_stiff)) < cont
     assert rms(i_soft) > 2 * rms(i_stiff)
-    # The references ask for 5 Nm; the P loop reaches ~Kp / (Kp + k) of it (docs/dynamics.md, Fig. 12).
-    assert abs(abs(soft["tau_s"][1999]) / 5.0 - 2500 / (2500 + SOFT)) < 0.05
-    assert abs(abs(stiff["tau_s"][1999]) / 5.0 - 2500 / (2500 + 0.95 * STIFF)) < 0.05
+    # Equal output torque: the references add Eq. 14's P offset (5 Nm / Kp), so both modes settle at 5 Nm.
+    assert abs(abs(soft["tau_s"][1999]) / 5.0 - 1) < 0.05
+    assert abs(abs(stiff["tau_s"][1999]) / 5.0 - 1) < 0.05

@@ -152,7 +152,7 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
     runs = os.path.join(args.out, "runs")
     options = {"log_dir": runs, "telemetry": None if args.quiet else progress, "realtime_priority": args.rt_priority}
     dev = _device(args, cfg, raise_on_fault=False, **options)
-    kwargs = E.run_kwargs(dev, exp, params)
+    kwargs = E.run_kwargs(dev, exp, params, mode, variant)
 
     def term(signum, frame):
         raise KeyboardInterrupt

@@ -6,9 +6,10 @@ parameters whose defaults are the paper's. :func:`run` turns ``(name, mode, vari
 into a :meth:`Simulator.run <vssea.Simulator.run>` call and returns a :class:`~vssea.results.Run`
 (named channels with units, the parameters, the configuration, the software version and the seed).
 
-With the defaults, every (experiment, mode, variant) runs exactly the scenario of the matching
-:meth:`Simulator.experiment <vssea.Simulator.experiment>` name (``fig11`` stiff fast is
-``"fig11_stiff_fast"``); ``tests/test_experiments.py`` checks the specs are equal.
+The table is the core's (``vssea_core::sim::experiments``): the figures, titles, modes, variants,
+defaults and units, and the scenario each panel runs. This module, :meth:`Simulator.experiment
+<vssea.Simulator.experiment>` (whose flat names such as ``"fig11_stiff_fast"`` are panels of it) and
+the Rust tests all read that one table.
 
 Parameters and units (each experiment lists its own in :attr:`Experiment.defaults`):
 ``stiffness`` Nm/rad (zero-deflection, what motor 2 holds), ``reference`` rad, ``load`` Nm,
@@ -24,19 +25,27 @@ the Fig. 14 scenario; :func:`vssea.analysis.modulation_energy` computes the figu
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from . import _core
 from ._core import ActuatorConfig, ScenarioError
-from .simulation import SOFT, STIFF, Simulator, _deflection_for_torque, profiles
+from .simulation import Simulator, _experiment_kwargs
 
 __all__ = ["EXPERIMENTS", "Experiment", "get", "names", "resolve", "run", "run_kwargs"]
+
+# Keys of a run that are not scenario parameters: the configuration, the spring model, the seed.
+_EXTRA = ("spring", "seed")
+
+
+def _is_extra(key: str) -> bool:
+    return key.startswith("config.") or key in _EXTRA
 
 
 @dataclass(frozen=True)
 class Experiment:
-    """One of the paper's experiments: what it shows, its modes, variants and parameters."""
+    """One of the paper's experiments: what it shows, its modes, variants and parameters (a view of
+    the core's table, ``vssea_core::sim::experiments``)."""
 
     name: str
     figure: str
@@ -47,10 +56,10 @@ class Experiment:
     """Variants (``()`` when there is one scenario per mode)."""
     defaults: Mapping[str, Mapping[str, object]]
     """Parameter defaults (the paper's) by ``"mode/variant"`` key; ``"*"`` holds the common ones."""
-    build: Callable[[Simulator, dict], dict] = field(repr=False)
-    """Parameters -> keyword arguments of :meth:`Simulator.run`."""
     units: Mapping[str, str] = field(default_factory=dict)
     """Parameter -> unit."""
+    needs_map: bool = False
+    """Whether the scenario is chosen from the torque map (Fig. 14's deflection for 5 Nm)."""
 
     def panels(self) -> list[tuple[str | None, str | None]]:
         """Every ``(mode, variant)`` the paper shows, in the paper's panel order."""
@@ -59,260 +68,35 @@ class Experiment:
         return [(m, v) for m in modes for v in variants]
 
     def params(self, mode: str | None = None, variant: str | None = None, **overrides) -> dict:
-        """The parameters of one panel: the paper's defaults with ``overrides`` applied."""
-        mode, variant = self._check(mode, variant)
-        p: dict = dict(self.defaults.get("*", {}))
-        for key in (mode, variant, f"{mode}/{variant}"):
-            p.update(self.defaults.get(str(key), {}))
-        for k, v in overrides.items():
-            if k not in p and not k.startswith("config.") and k not in ("spring", "seed"):
-                allowed = ", ".join(sorted(p)) + ", seed, spring, config.<field>"
-                raise ScenarioError(f"{self.name}: unknown parameter {k!r}; one of {allowed}")
-            d = p.get(k)
-            if (
-                isinstance(d, bool)
-                and not isinstance(v, bool)
-                or (isinstance(d, int | float) and not isinstance(d, bool) and not isinstance(v, int | float))
-            ):
-                unit = f" ({self.units[k]})" if k in self.units else ""
-                raise ScenarioError(f"{self.name}: parameter {k!r} expects a {type(d).__name__}{unit}, got {v!r}")
-            p[k] = v
-        return p
+        """The parameters of one panel: the paper's defaults with ``overrides`` applied.
 
-    def _check(self, mode, variant):
-        if self.modes:
-            mode = mode or self.modes[0]
-            if mode not in self.modes:
-                raise ScenarioError(f"{self.name}: mode {mode!r} is not one of {', '.join(self.modes)}")
-        elif mode is not None:
-            raise ScenarioError(f"{self.name}: takes no mode (got {mode!r})")
-        if self.variants:
-            variant = variant or self.variants[0]
-            if variant not in self.variants:
-                raise ScenarioError(f"{self.name}: variant {variant!r} is not one of {', '.join(self.variants)}")
-        elif variant is not None:
-            raise ScenarioError(f"{self.name}: has no variants (got {variant!r})")
-        return mode, variant
+        ``config.<field>``, ``spring`` and ``seed`` pass through (they change the run, not the
+        scenario); any other key must be a parameter of the panel, of its kind."""
+        scenario = {k: v for k, v in overrides.items() if not _is_extra(k)}
+        try:
+            _, _, _, p = _core.experiment_params(self.name, mode, variant, scenario)
+        except ScenarioError as e:
+            if "unknown parameter" in str(e):
+                raise ScenarioError(f"{e}, seed, spring, config.<field>") from None
+            raise
+        p.update({k: v for k, v in overrides.items() if _is_extra(k)})
+        return p
 
     def label(self, mode: str | None, variant: str | None) -> str:
         """``fig11/stiff/fast``: the panel's name in file names and reports."""
         return "/".join(x for x in (self.name, mode, variant) if x)
 
 
-def _wall(p: dict) -> dict:
-    return {"angle": 0.0, "stiffness": p["wall_stiffness"], "damping": p["wall_damping"], "side": "above"}
-
-
-def _load_step(mode: str, p: dict) -> dict:
-    """A held reference and stiffness with a load step (Figs. 9 and 10)."""
-    return {
-        "mode": mode,
-        "duration": p["duration"],
-        "reference": p["reference"],
-        "stiffness": p["stiffness"],
-        "load": profiles.step(p["load_time"], p["load"]),
-    }
-
-
-def _b9(sim: Simulator, p: dict) -> dict:
-    return _load_step("gear_position", p)
-
-
-def _b10(sim: Simulator, p: dict) -> dict:
-    return _load_step("link_position", p)
-
-
-def _b11(sim: Simulator, p: dict) -> dict:
-    return {
-        "mode": "link_position",
-        "duration": p["duration"],
-        "reference": profiles.one_minus_cos(p["amplitude"], p["frequency"], start=p["start"]),
-        "stiffness": p["stiffness"],
-    }
-
-
-def _b12(sim: Simulator, p: dict) -> dict:
-    dq = p["deflection"]
-    if p["tracking"]:
-        reference = profiles.sine(p["amplitude"] * dq, p["frequency"], offset=dq, start=p["start"])
-    else:
-        reference = profiles.step(p["start"], dq)
-    return {
-        "mode": "deflection",
-        "duration": p["duration"],
-        "reference": reference,
-        "stiffness": p["stiffness"],
-        "wall": _wall(p),
-    }
-
-
-def _b13(sim: Simulator, p: dict) -> dict:
-    lo, hi = sim.config["rollers.min"], sim.config["rollers.max"]
-    x_soft, x_stiff = hi - 2e-5, lo + 2e-5
-    f = p["frequency"]
-    return {
-        "mode": "gear_position",
-        "duration": p["hold"] + 1.0 / f + p["start"],
-        "motor2_mode": "roller",
-        "stiffness": profiles.one_minus_cos(0.5 * (x_stiff - x_soft), f, offset=x_soft, start=p["start"], cycles=1.0),
-    }
-
-
-def _b14(sim: Simulator, p: dict) -> dict:
-    k = p["stiffness"]
-    dq = -_deflection_for_torque(sim, k, p["torque"])
-    return {
-        "mode": "deflection",
-        "duration": p["duration"],
-        "reference": profiles.ramp(0.0, p["ramp"], 0.0, dq),
-        "stiffness": profiles.sine(0.5 * p["modulation"] * k, p["frequency"], offset=p["stiffness_mean"], start=p["start"]),
-        "wall": _wall(p),
-    }
-
-
-_WALL = {"wall_stiffness": 1e4, "wall_damping": 20.0}
-_FIG14 = {
-    "*": {"torque": 5.0, "modulation": 0.1, "frequency": 0.5, "start": 2.0, "duration": 4.0, "ramp": 0.5, **_WALL},
-    "soft": {"stiffness": SOFT, "stiffness_mean": 1.05 * SOFT},
-    "stiff": {"stiffness": STIFF, "stiffness_mean": 0.95 * STIFF},
-}
-_UNITS = {
-    "stiffness": "Nm/rad",
-    "stiffness_mean": "Nm/rad",
-    "reference": "rad",
-    "load": "Nm",
-    "load_time": "s",
-    "duration": "s",
-    "start": "s",
-    "hold": "s",
-    "ramp": "s",
-    "amplitude": "rad",
-    "frequency": "Hz",
-    "deflection": "rad",
-    "torque": "Nm",
-    "modulation": "1",
-    "tracking": "bool",
-    "wall_stiffness": "Nm/rad",
-    "wall_damping": "Nm s/rad",
-}
-
-
-def _units(defaults) -> dict:
-    keys = {k for d in defaults.values() for k in d}
-    return {k: _UNITS[k] for k in sorted(keys)}
-
-
-def _exp(name, figure, title, modes, variants, defaults, build) -> Experiment:
-    return Experiment(name, figure, title, modes, variants, defaults, build, _units(defaults))
-
-
 EXPERIMENTS: dict[str, Experiment] = {
-    e.name: e
-    for e in (
-        _exp(
-            "fig9",
-            "Fig. 9",
-            "gear-position PID (Eq. 12) at pi/2 with a load on the link after 2 s",
-            ("soft", "stiff"),
-            (),
-            {
-                "*": {"reference": math.pi / 2, "load_time": 2.0, "duration": 4.5},
-                "soft": {"stiffness": SOFT, "load": 5.0},
-                "stiff": {"stiffness": STIFF, "load": 15.0},
-            },
-            _b9,
-        ),
-        _exp(
-            "fig10",
-            "Fig. 10",
-            "link-position PID (Eq. 13) at pi/2 with a load on the link",
-            ("soft", "stiff"),
-            (),
-            {
-                "*": {"reference": math.pi / 2},
-                "soft": {"stiffness": SOFT, "load": 0.5, "load_time": 3.0, "duration": 4.0},
-                "stiff": {"stiffness": STIFF, "load": 10.0, "load_time": 2.5, "duration": 5.0},
-            },
-            _b10,
-        ),
-        _exp(
-            "fig11",
-            "Fig. 11",
-            "link trajectory tracking (Eq. 13), K (1 - cos(2 pi f (t - 1)))",
-            ("soft", "stiff"),
-            ("slow", "fast"),
-            {
-                "*": {"start": 1.0},
-                "soft": {"stiffness": SOFT},
-                "stiff": {"stiffness": STIFF},
-                "slow": {"amplitude": 2 * math.pi, "frequency": 0.1, "duration": 6.0},
-                "fast": {"amplitude": math.pi / 2, "frequency": 1.0, "duration": 2.5},
-            },
-            _b11,
-        ),
-        _exp(
-            "fig12",
-            "Fig. 12",
-            "force control by the deflection PID (Eq. 14) against a wall",
-            ("soft", "stiff"),
-            ("regulation", "tracking"),
-            {
-                "*": {"start": 1.0, "duration": 4.0, "amplitude": 0.5, "frequency": 0.5, **_WALL},
-                "soft": {"stiffness": SOFT, "deflection": -0.2},
-                "stiff": {"stiffness": STIFF, "deflection": -0.02},
-                "regulation": {"tracking": False},
-                "tracking": {"tracking": True},
-            },
-            _b12,
-        ),
-        _exp(
-            "fig13",
-            "Fig. 13",
-            "stiffness modulation at equilibrium: rollers soft -> stiff -> soft, one (1 - cos) cycle",
-            (),
-            ("slow", "fast"),
-            {"*": {"start": 1.0, "hold": 1.0}, "slow": {"frequency": 0.1}, "fast": {"frequency": 1.0}},
-            _b13,
-        ),
-        _exp(
-            "fig14",
-            "Fig. 14",
-            "10 % stiffness modulation at a non-equilibrium position (5 Nm against the wall)",
-            ("stiff", "soft"),
-            (),
-            _FIG14,
-            _b14,
-        ),
-        _exp(
-            "fig15",
-            "Fig. 15",
-            "energy of stiffness modulation vs the energy stored in the springs (the Fig. 14 runs)",
-            ("stiff", "soft"),
-            (),
-            _FIG14,
-            _b14,
-        ),
+    e["name"]: Experiment(
+        e["name"], e["figure"], e["title"], e["modes"], e["variants"], e["defaults"], e["units"], e["needs_map"]
     )
+    for e in _core.experiment_table()
 }
+"""The paper's experiments by name (``fig9`` ... ``fig15``), in figure order."""
 
-# (experiment, mode, variant) -> Simulator.experiment name, for the scenarios the core's tests pin.
-_LEGACY = {
-    ("fig9", "soft", None): "fig9_soft",
-    ("fig9", "stiff", None): "fig9_stiff",
-    ("fig10", "soft", None): "fig10_soft",
-    ("fig10", "stiff", None): "fig10_stiff",
-    ("fig12", "soft", "regulation"): "fig12_soft",
-    ("fig12", "stiff", "regulation"): "fig12_stiff",
-    ("fig12", "soft", "tracking"): "fig12_soft_tracking",
-    ("fig12", "stiff", "tracking"): "fig12_stiff_tracking",
-    ("fig13", None, "slow"): "fig13_slow",
-    ("fig13", None, "fast"): "fig13_fast",
-    ("fig14", "soft", None): "fig14_soft",
-    ("fig14", "stiff", None): "fig14_stiff",
-}
-for _m in ("soft", "stiff"):
-    for _v in ("slow", "fast"):
-        _LEGACY[("fig11", _m, _v)] = f"fig11_{_m}_{_v}"
+#: The flat panel names (:data:`vssea.EXPERIMENTS`): name -> (experiment, mode, variant).
+PANELS: dict[str, tuple[str, str | None, str | None]] = {n: (e, m, v) for n, e, m, v, _ in _core.experiment_panels()}
 
 
 def names() -> list[str]:
@@ -325,36 +109,28 @@ def get(name: str) -> Experiment:
     try:
         return EXPERIMENTS[name]
     except KeyError:
-        raise ScenarioError(f"unknown experiment {name!r}; one of {', '.join(EXPERIMENTS)}") from None
+        raise ScenarioError(f'unknown experiment "{name}"; one of {", ".join(EXPERIMENTS)}') from None
 
 
 def resolve(name: str, mode: str | None = None, variant: str | None = None) -> tuple[Experiment, str | None, str | None]:
     """``"fig11"`` or a :data:`vssea.EXPERIMENTS` name such as ``"fig11_stiff_fast"`` -> experiment, mode, variant."""
-    if name not in EXPERIMENTS:
-        for (e, m, v), legacy in _LEGACY.items():
-            if legacy == name:
-                if (mode or m) != m or (variant or v) != v:
-                    raise ScenarioError(
-                        f"{name} is {EXPERIMENTS[e].label(m, v)}; it cannot take mode {mode!r} / variant {variant!r}"
-                    )
-                return EXPERIMENTS[e], m, v
-    exp = get(name)
-    mode, variant = exp._check(mode, variant)
-    return exp, mode, variant
+    exp, mode, variant, _ = _core.experiment_params(name, mode, variant, None)
+    return EXPERIMENTS[exp], mode, variant
 
 
 def _split(params: dict) -> tuple[dict, dict, dict]:
     """Scenario parameters, ``config.*`` changes and the simulator-level options."""
-    scenario = {k: v for k, v in params.items() if not k.startswith("config.") and k not in ("spring", "seed")}
+    scenario = {k: v for k, v in params.items() if not _is_extra(k)}
     config = {k[len("config.") :]: v for k, v in params.items() if k.startswith("config.")}
-    extra = {k: params[k] for k in ("spring", "seed") if k in params}
+    extra = {k: params[k] for k in _EXTRA if k in params}
     return scenario, config, extra
 
 
-def run_kwargs(sim: Simulator, exp: Experiment, params: dict) -> dict:
-    """The keyword arguments of :meth:`Simulator.run` for ``params`` (scenario keys only)."""
+def run_kwargs(sim: Simulator, exp: Experiment, params: dict, mode: str | None = None, variant: str | None = None) -> dict:
+    """The keyword arguments of :meth:`Simulator.run` for ``params`` (what :meth:`Experiment.params`
+    gives for ``mode`` / ``variant``; with every parameter given, the panel only selects defaults)."""
     scenario, _, extra = _split(params)
-    kwargs = exp.build(sim, scenario)
+    kwargs = _experiment_kwargs(sim, exp.name, mode, variant, scenario)
     kwargs.update(extra)
     return kwargs
 
@@ -399,5 +175,5 @@ def run(
     exp, mode, variant = resolve(name, mode, variant)
     params = exp.params(mode, variant, **overrides)
     sim = simulator_for(params, config, simulator)
-    result = sim.run(**run_kwargs(sim, exp, params))
+    result = sim.run(**run_kwargs(sim, exp, params, mode, variant))
     return Run.from_sim(result, sim.config, experiment=exp.name, mode=mode, variant=variant, params=params)

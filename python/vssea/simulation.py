@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -394,124 +394,37 @@ class Simulator:
     def experiment(self, name: str, **overrides) -> SimResult:
         """Run one of the paper's experiments (:data:`EXPERIMENTS`) with the paper's gains;
         ``overrides`` replace arguments of :meth:`run` (``spring="sdm"``, ``duration=2.0``, ...)."""
-        if name not in _EXPERIMENTS:
-            raise ScenarioError(f"unknown experiment {name!r}; one of {', '.join(_EXPERIMENTS)}")
-        kwargs = _EXPERIMENTS[name][1](self)
-        kwargs.update(overrides)
-        return self.run(**kwargs)
+        return self.run(**{**self.experiment_kwargs(name), **overrides})
+
+    def experiment_kwargs(self, name: str) -> dict:
+        """The keyword arguments of :meth:`run` for experiment ``name``, from the core's table of
+        the paper's experiments (``vssea_core::sim::experiments``)."""
+        return _experiment_kwargs(self, name)
 
 
 # ---------------------------------------------------------------------------------------------
-# The paper's experiments (Section IV), as in crates/vssea-core/tests/paper_experiments.rs.
+# The paper's experiments (Section IV): the table is the core's (vssea_core::sim::experiments);
+# vssea.experiments gives its parameters, this their flat panel names.
 
-SOFT = 21.0
-"""Softest zero-deflection stiffness of the prototype, Nm/rad."""
-STIFF = 985.0
-"""Stiffest zero-deflection stiffness of the prototype, Nm/rad."""
+SOFT: float = _core.SOFT
+"""Softest zero-deflection stiffness of the prototype, Nm/rad (paper, Section IV)."""
+STIFF: float = _core.STIFF
+"""Stiffest zero-deflection stiffness of the prototype, Nm/rad (paper, Section IV)."""
+
+_NEEDS_MAP = {e["name"]: e["needs_map"] for e in _core.experiment_table()}
 
 
-def _fig12_wall() -> dict:
-    return {"angle": 0.0, "stiffness": 1e4, "damping": 20.0, "side": "above"}
+def _experiment_kwargs(sim: Simulator, name: str, mode=None, variant=None, params: Mapping | None = None) -> dict:
+    """:meth:`Simulator.run` keyword arguments of a panel (``params``: scenario parameters)."""
+    exp, _, _, _ = _core.experiment_params(name, mode, variant, None)
+    raw_map = sim.map._raw if _NEEDS_MAP[exp] else None
+    return json.loads(_core.experiment_spec(sim.config, raw_map, name, mode, variant, dict(params or {})))
 
 
 def _deflection_for_torque(sim: Simulator, k: float, tau: float) -> float:
-    """Deflection at which the map's spring torque is ``tau`` at stiffness ``k`` (bisection)."""
-    m, c = sim.map, sim.config
-    # The roller position the stiffness loop sets for k (control.rs: cbrt(3 n E I r^2 / k)).
-    x = (3 * c["leaf.count"] * c.leaf_rigidity * c["vsam.lever_radius"] ** 2 / k) ** (1 / 3)
-    lo, hi = 0.0, 0.45
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if m.torque(x, mid) < tau else (lo, mid)
-    return lo
+    """Deflection (rad) at which the map's spring torque is ``tau`` (Nm) at stiffness ``k`` (Nm/rad)."""
+    return _core.deflection_for_torque(sim.config, sim.map._raw, k, tau)
 
 
-def _fig9(k: float, load: float):
-    return lambda sim: {
-        "mode": "gear_position",
-        "duration": 4.5,
-        "reference": math.pi / 2,
-        "stiffness": k,
-        "load": profiles.step(2.0, load),
-    }
-
-
-def _fig10(k: float, duration: float, time: float, load: float):
-    return lambda sim: {
-        "mode": "link_position",
-        "duration": duration,
-        "reference": math.pi / 2,
-        "stiffness": k,
-        "load": profiles.step(time, load),
-    }
-
-
-def _fig11(k: float, amplitude: float, frequency: float, duration: float):
-    return lambda sim: {
-        "mode": "link_position",
-        "duration": duration,
-        "reference": profiles.one_minus_cos(amplitude, frequency, start=1.0),
-        "stiffness": k,
-    }
-
-
-def _fig12(k: float, dq: float, tracking: bool):
-    reference = profiles.sine(0.5 * dq, 0.5, offset=dq, start=1.0) if tracking else profiles.step(1.0, dq)
-    return lambda sim: {
-        "mode": "deflection",
-        "duration": 4.0,
-        "reference": reference,
-        "stiffness": k,
-        "wall": _fig12_wall(),
-    }
-
-
-def _fig13(frequency: float):
-    def build(sim: Simulator) -> dict:
-        lo, hi = sim.config["rollers.min"], sim.config["rollers.max"]
-        x_soft, x_stiff = hi - 2e-5, lo + 2e-5
-        return {
-            "mode": "gear_position",
-            "duration": 2.0 + 1.0 / frequency,
-            "motor2_mode": "roller",
-            "stiffness": profiles.one_minus_cos(0.5 * (x_stiff - x_soft), frequency, offset=x_soft, start=1.0, cycles=1.0),
-        }
-
-    return build
-
-
-def _fig14(k: float, mid: float):
-    def build(sim: Simulator) -> dict:
-        dq = -_deflection_for_torque(sim, k, 5.0)
-        return {
-            "mode": "deflection",
-            "duration": 4.0,
-            "reference": profiles.ramp(0.0, 0.5, 0.0, dq),
-            "stiffness": profiles.sine(0.05 * k, 0.5, offset=mid, start=2.0),
-            "wall": _fig12_wall(),
-        }
-
-    return build
-
-
-_EXPERIMENTS: dict[str, tuple[str, Callable[[Simulator], dict]]] = {
-    "fig9_soft": ("Eq. 12 holds the gear at pi/2; 5 Nm from 2 s deflect the soft link by ~5/21 rad", _fig9(SOFT, 5.0)),
-    "fig9_stiff": ("Eq. 12 holds the gear at pi/2; 15 Nm from 2 s deflect the stiff link by ~15/985 rad", _fig9(STIFF, 15.0)),
-    "fig10_stiff": ("Eq. 13, stiff: the link at pi/2 rejects 10 Nm from 2.5 s", _fig10(STIFF, 5.0, 2.5, 10.0)),
-    "fig10_soft": ("Eq. 13, soft: the link loop vibrates (0.5 Nm from 3 s)", _fig10(SOFT, 4.0, 3.0, 0.5)),
-    "fig11_stiff_slow": ("Eq. 13, stiff: 2 pi (1 - cos) at 0.1 Hz from 1 s", _fig11(STIFF, 2 * math.pi, 0.1, 6.0)),
-    "fig11_soft_slow": ("Eq. 13, soft: 2 pi (1 - cos) at 0.1 Hz from 1 s", _fig11(SOFT, 2 * math.pi, 0.1, 6.0)),
-    "fig11_stiff_fast": ("Eq. 13, stiff: pi/2 (1 - cos) at 1 Hz (saturates the drivers)", _fig11(STIFF, math.pi / 2, 1.0, 2.5)),
-    "fig11_soft_fast": ("Eq. 13, soft: pi/2 (1 - cos) at 1 Hz (fails)", _fig11(SOFT, math.pi / 2, 1.0, 2.5)),
-    "fig12_soft": ("Eq. 14, soft: deflection -0.2 rad against a 1e4 Nm/rad wall from 1 s", _fig12(SOFT, -0.2, False)),
-    "fig12_stiff": ("Eq. 14, stiff: deflection -0.02 rad against the wall from 1 s", _fig12(STIFF, -0.02, False)),
-    "fig12_soft_tracking": ("Eq. 14, soft: sinusoidal deflection -0.2 +- 0.1 rad at 0.5 Hz", _fig12(SOFT, -0.2, True)),
-    "fig12_stiff_tracking": ("Eq. 14, stiff: sinusoidal deflection -0.02 +- 0.01 rad at 0.5 Hz", _fig12(STIFF, -0.02, True)),
-    "fig13_slow": ("stiffness soft -> stiff -> soft at equilibrium, one 0.1 Hz (1 - cos) roller cycle", _fig13(0.1)),
-    "fig13_fast": ("stiffness soft -> stiff -> soft at equilibrium, one 1 Hz (1 - cos) roller cycle", _fig13(1.0)),
-    "fig14_soft": ("10 % stiffness modulation at 0.5 Hz at 5 Nm against the wall, soft", _fig14(SOFT, 1.05 * SOFT)),
-    "fig14_stiff": ("10 % stiffness modulation at 0.5 Hz at 5 Nm against the wall, stiff", _fig14(STIFF, 0.95 * STIFF)),
-}
-
-#: The paper's experiments :meth:`Simulator.experiment` runs: name -> what it shows.
-EXPERIMENTS: dict[str, str] = {name: doc for name, (doc, _) in _EXPERIMENTS.items()}
+#: The paper's experiments :meth:`Simulator.experiment` runs, by panel name: name -> what it shows.
+EXPERIMENTS: dict[str, str] = {name: doc for name, _, _, _, doc in _core.experiment_panels()}

@@ -6,6 +6,7 @@
 mod control;
 mod device;
 mod errors;
+mod experiments;
 mod sim;
 
 use numpy::{PyArray1, PyReadonlyArray1};
@@ -640,6 +641,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(roller_u_max, m)?)?;
     m.add_function(wrap_pyfunction!(validity_reasons, m)?)?;
     sim::register(m)?;
+    experiments::register(m)?;
     control::register(m)?;
     device::register(m)?;
     Ok(())

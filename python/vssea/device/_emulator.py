@@ -34,11 +34,7 @@ def world_spec(simulator: Simulator, experiment: str | None = None, spec: Mappin
 
 def experiment_spec(simulator: Simulator, name: str, **overrides) -> dict:
     """The scenario spec :meth:`Simulator.experiment` runs for ``name`` (nothing is run)."""
-    from ..simulation import _EXPERIMENTS
-
-    if name not in _EXPERIMENTS:
-        raise ScenarioError(f"unknown experiment {name!r}; one of {', '.join(_EXPERIMENTS)}")
-    kwargs = _EXPERIMENTS[name][1](simulator)
+    kwargs = simulator.experiment_kwargs(name)
     kwargs.update(overrides)
     return simulator.spec(**kwargs)
 

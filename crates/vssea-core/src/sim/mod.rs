@@ -11,6 +11,8 @@
 //! `[t_k, t_k+1]`, and the energies accumulated over `[0, t_k]`.
 
 #[cfg(feature = "std")]
+pub mod experiments;
+#[cfg(feature = "std")]
 pub mod spec;
 
 use crate::config::ActuatorConfig;
