@@ -5,6 +5,7 @@
 //! is the documented default; `docs/prototype.md` gives the source or derivation of each value.
 
 use crate::error::ConfigError;
+use crate::mechanism::profile::LeafProfile;
 
 /// The leaf springs of the VSAM (all identical, radially distributed, clamped at one end).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -23,6 +24,15 @@ pub struct LeafSprings {
     pub youngs_modulus: f64,
     /// Yield strength (0.2 % proof stress), Pa.
     pub yield_strength: f64,
+    /// Shape along the length (`[leaf.profile]` in TOML; `docs/mechanics.md` section 7).
+    /// Uniform by default: an absent section means the uniform leaf described by the fields
+    /// above (so every file written before profiles existed reads unchanged), and a uniform
+    /// profile is not written (so its TOML, and every map header, is as before).
+    #[cfg_attr(
+        feature = "serde",
+        serde(default, skip_serializing_if = "LeafProfile::is_uniform")
+    )]
+    pub profile: LeafProfile,
 }
 
 /// Geometry and passive behaviour of the variable stiffness mechanism.
@@ -259,12 +269,13 @@ impl ActuatorConfig {
     pub const fn paper_prototype() -> Self {
         ActuatorConfig {
             leaf: LeafSprings {
-                count: 8,               // paper Sec. II.B: eight leaf springs
-                length: 0.100,          // prototype.md "leaves": roller stays on at +-25 deg
-                width: 0.009,           // prototype.md "leaves"
-                thickness: 0.0015,      // prototype.md "leaves": stress below yield at +-25 deg
-                youngs_modulus: 205e9,  // prototype.md "material": 51CrV4 spring steel, EN 10083-3
+                count: 8,                      // paper Sec. II.B: eight leaf springs
+                length: 0.100,                 // prototype.md "leaves": roller stays on at +-25 deg
+                width: 0.009,                  // prototype.md "leaves"
+                thickness: 0.0015, // prototype.md "leaves": stress below yield at +-25 deg
+                youngs_modulus: 205e9, // prototype.md "material": 51CrV4 spring steel, EN 10083-3
                 yield_strength: 1.20e9, // prototype.md "material": 51CrV4 spring temper
+                profile: LeafProfile::Uniform, // the paper's model (Eqs. 5-9) is of uniform leaves
             },
             vsam: Vsam {
                 lever_radius: 0.035, // prototype.md "leaves": fits the EC90 frame
@@ -387,6 +398,7 @@ impl ActuatorConfig {
                 ));
             }
         }
+        self.leaf.profile.validate(&self.leaf)?;
         Ok(())
     }
 

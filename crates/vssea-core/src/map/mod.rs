@@ -19,7 +19,7 @@
 pub mod io;
 
 #[cfg(feature = "alloc")]
-use crate::mechanism::vsam::{LdmPoint, Vsam};
+use crate::mechanism::vsam::{LdmHint, LdmPoint, Vsam};
 #[cfg(feature = "alloc")]
 use crate::{config::ActuatorConfig, error::MapError};
 #[cfg(feature = "alloc")]
@@ -1054,7 +1054,9 @@ pub struct TorqueMap {
 
 #[cfg(feature = "alloc")]
 impl TorqueMap {
-    /// Tabulate the large deflection model of `config` (validated here).
+    /// Tabulate the large deflection model of `config` (validated here): the closed form for
+    /// uniform leaves, the shooting solver (`mechanism::leaf`) for any other profile, where each
+    /// column's solves start from the previous deflection's solution.
     pub fn build(config: &ActuatorConfig, opts: BuildOptions) -> Result<Self, MapError> {
         let vsam = Vsam::new(config)?;
         let cap = config.vsam.deflection_limit;
@@ -1088,8 +1090,10 @@ impl TorqueMap {
         let n = grid.len();
         let mut points: Vec<LdmPoint> = Vec::with_capacity(n);
         for i in 0..grid.nx {
+            // Continuation along the column (ignored by the closed form of uniform leaves).
+            let mut hint = LdmHint::default();
             for j in 0..grid.nq {
-                points.push(vsam.ldm(grid.x(i), grid.q(j))?);
+                points.push(vsam.ldm_near(grid.x(i), grid.q(j), &mut hint)?);
             }
         }
         let cross = |f: fn(&LdmPoint) -> f64| -> Vec<f64> { d_dx(&grid, &points, f) };

@@ -5,4 +5,6 @@
 
 pub mod carlson;
 pub mod elastica;
+pub mod leaf;
+pub mod profile;
 pub mod vsam;

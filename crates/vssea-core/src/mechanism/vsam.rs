@@ -17,6 +17,7 @@
 use crate::config::ActuatorConfig;
 use crate::error::{ConfigError, ElasticaError};
 use crate::mechanism::elastica::{contact_state, roller_u_max};
+use crate::mechanism::leaf::{LeafContact, LeafSolver};
 use libm::{cos, sin, tan};
 
 /// Why a large-deflection point is outside the mechanism's safe working range.
@@ -78,6 +79,11 @@ pub struct LdmPoint {
 }
 
 /// The mechanism, with the constants of a validated [`ActuatorConfig`].
+///
+/// A uniform leaf (`leaf.profile` uniform, the default) uses the closed form of
+/// `elastica::roller_contact`; any other profile the shooting solver of
+/// [`leaf`](crate::mechanism::leaf), and its small-deflection quantities (zero-deflection
+/// stiffness, the SDM) the profile's compliance `int_0^x (x - s)^2 / EI ds`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Vsam {
     config: ActuatorConfig,
@@ -85,7 +91,15 @@ pub struct Vsam {
     ei: f64,
     r: f64,
     eta: f64,
+    /// The shooting solver when the profile is not uniform.
+    shooting: Option<LeafSolver>,
 }
+
+/// The last contact of a run of [`Vsam::ldm_near`] calls: its solution (and derivatives)
+/// start the next shooting solve nearby. A cache only: a result does not depend on it beyond
+/// round-off (the solve converges to the same root to ~1e-15). Unused for uniform leaves.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LdmHint(Option<LeafContact>);
 
 impl Vsam {
     /// Validate `config` and derive the mechanism constants.
@@ -97,7 +111,18 @@ impl Vsam {
             ei: config.leaf_rigidity(),
             r: config.vsam.lever_radius,
             eta: config.eta(),
+            shooting: (!config.leaf.profile.is_uniform()).then(|| LeafSolver::new(&config.leaf)),
         })
+    }
+
+    /// Whether the leaves are solved by shooting (a non-uniform profile).
+    pub fn is_shooting(&self) -> bool {
+        self.shooting.is_some()
+    }
+
+    /// `n r^2 / C(x)`, `C` the profile's compliance (non-uniform profiles), Nm/rad.
+    fn profile_k0(&self, s: &LeafSolver, x_r: f64) -> f64 {
+        self.n * self.r * self.r / s.sections().compliance(x_r).0
     }
 
     /// The configuration this mechanism was built from.
@@ -111,9 +136,13 @@ impl Vsam {
     }
 
     /// Stiffness at zero deflection at roller position `x_r`: `3 n E I r^2 / x_r^3`, Nm/rad
-    /// (Eq. 9 at `q = 0`; the large deflection model has the same limit).
+    /// (Eq. 9 at `q = 0`; the large deflection model has the same limit). For a non-uniform
+    /// profile `n r^2 / C(x_r)` with `C(x) = int_0^x (x - s)^2 / EI(s) ds`.
     pub fn zero_deflection_stiffness(&self, x_r: f64) -> f64 {
-        3.0 * self.n * self.ei * self.r * self.r / (x_r * x_r * x_r)
+        match &self.shooting {
+            None => 3.0 * self.n * self.ei * self.r * self.r / (x_r * x_r * x_r),
+            Some(s) => self.profile_k0(s, x_r),
+        }
     }
 
     /// Stiffness range at zero deflection `(softest, stiffest)`, Nm/rad.
@@ -125,26 +154,85 @@ impl Vsam {
         )
     }
 
-    /// Roller position whose zero-deflection stiffness is `k` (Nm/rad), m, unclamped.
+    /// Roller position whose zero-deflection stiffness is `k` (Nm/rad), m, unclamped. For a
+    /// non-uniform profile, Newton on the monotone compliance (`dC/dx = 2 D > 0`), bracketed,
+    /// at most 100 iterations; NaN if `k` is not positive and finite.
     pub fn roller_for_stiffness(&self, k: f64) -> f64 {
-        libm::cbrt(3.0 * self.n * self.ei * self.r * self.r / k)
+        let c = 3.0 * self.n * self.ei * self.r * self.r;
+        let Some(s) = &self.shooting else {
+            return libm::cbrt(c / k);
+        };
+        if !(k.is_finite() && k > 0.0) {
+            return f64::NAN;
+        }
+        let target = self.n * self.r * self.r / k;
+        let sec = s.sections();
+        // Bracket [lo, hi] with C(lo) < target < C(hi), C(0) = 0, growing hi geometrically.
+        let (mut lo, mut hi) = (0.0, libm::cbrt(c / k));
+        for _ in 0..200 {
+            if sec.compliance(hi).0 >= target {
+                break;
+            }
+            lo = hi;
+            hi *= 2.0;
+        }
+        let mut x = 0.5 * (lo + hi);
+        for _ in 0..100 {
+            let (cx, dx) = sec.compliance(x);
+            if cx > target {
+                hi = x;
+            } else {
+                lo = x;
+            }
+            let mut next = x - (cx - target) / (2.0 * dx);
+            if !(next > lo && next < hi) {
+                next = 0.5 * (lo + hi);
+            }
+            if (next - x).abs() <= 1e-15 * x || hi - lo <= 1e-15 * hi {
+                return next;
+            }
+            x = next;
+        }
+        x
+    }
+
+    /// `3 n EI r^2 / x_r^3` of Eqs. 8, 9: the zero-deflection stiffness (for any profile).
+    fn sdm_k0(&self, x_r: f64) -> f64 {
+        match &self.shooting {
+            None => 3.0 * self.n * self.ei * self.r * self.r / (x_r * x_r * x_r),
+            Some(s) => self.profile_k0(s, x_r),
+        }
     }
 
     /// Eq. 8 exactly as written (with `n` leaves for the paper's 8): `6 n E I r^2 sin(q/2) / x_r^3`, Nm.
+    /// For a non-uniform profile, `2 k0(x_r) sin(q/2)` with the profile's zero-deflection
+    /// stiffness `k0` (the same small-deflection beam, tip force over tip deflection).
     pub fn sdm_torque(&self, x_r: f64, q: f64) -> f64 {
+        if self.shooting.is_some() {
+            return 2.0 * self.sdm_k0(x_r) * sin(0.5 * q);
+        }
         6.0 * self.n * self.ei * self.r * self.r * sin(0.5 * q) / (x_r * x_r * x_r)
     }
 
     /// Eq. 9 exactly as written (the `q` derivative of Eq. 8): `3 n E I r^2 cos(q/2) / x_r^3`, Nm/rad.
+    /// Non-uniform profile: `k0(x_r) cos(q/2)`.
     pub fn sdm_stiffness(&self, x_r: f64, q: f64) -> f64 {
+        if self.shooting.is_some() {
+            return self.sdm_k0(x_r) * cos(0.5 * q);
+        }
         3.0 * self.n * self.ei * self.r * self.r * cos(0.5 * q) / (x_r * x_r * x_r)
     }
 
     /// Eq. 11 divided by the lever `r`: the total axial roller force of the small deflection
     /// model, `tau_s tan(phi) / r` with `phi = F_y x_r^2 / (2 E I)`, `F_y = tau_s / (n r)`, N.
+    /// Non-uniform profile: the slope of the linear cantilever at the roller,
+    /// `phi = F_y int_0^x (x - s) / EI ds`.
     pub fn sdm_axial_force(&self, x_r: f64, q: f64) -> f64 {
         let tau = self.sdm_torque(x_r, q).abs();
-        let phi = tau / (self.n * self.r) * x_r * x_r / (2.0 * self.ei);
+        let phi = match &self.shooting {
+            None => tau / (self.n * self.r) * x_r * x_r / (2.0 * self.ei),
+            Some(s) => tau / (self.n * self.r) * s.sections().compliance(x_r).1,
+        };
         tau * tan(phi) / self.r
     }
 
@@ -164,6 +252,17 @@ impl Vsam {
     /// Fails if `|q| >= pi/2` or if the leaf cannot hold the roller's lateral offset on the
     /// primary branch (`r sin|q| / x_r >= roller_u_max()`).
     pub fn ldm(&self, x_r: f64, q: f64) -> Result<LdmPoint, ElasticaError> {
+        self.ldm_near(x_r, q, &mut LdmHint::default())
+    }
+
+    /// [`ldm`](Self::ldm) for a run of nearby points (a map column, a scan): for a
+    /// non-uniform profile the last contact in `hint` starts the shooting solve.
+    pub fn ldm_near(
+        &self,
+        x_r: f64,
+        q: f64,
+        hint: &mut LdmHint,
+    ) -> Result<LdmPoint, ElasticaError> {
         let half_pi = core::f64::consts::FRAC_PI_2;
         if !(q.is_finite() && q.abs() < half_pi) {
             return Err(ElasticaError::OutOfRange {
@@ -184,6 +283,26 @@ impl Vsam {
         let (n, ei, r) = (self.n, self.ei, self.r);
         let sign = if q < 0.0 { -1.0 } else { 1.0 };
         let (sq, cq) = (sin(q.abs()), cos(q));
+        if let Some(solver) = &self.shooting {
+            let c = solver.contact(x_r, r * sq, hint.0.as_ref())?;
+            hint.0 = Some(c);
+            let stiffness = n * r * (-sq * c.lateral + cq * cq * r * c.dlateral[1]);
+            return Ok(self.finish(LdmPoint {
+                torque: sign * n * r * cq * c.lateral,
+                stiffness,
+                dtorque_dx: sign * n * r * cq * c.dlateral[0],
+                axial_force: n * c.axial,
+                daxial_dq: sign * n * c.daxial[1] * r * cq,
+                daxial_dx: n * c.daxial[0],
+                motor2_torque: -self.eta * n * c.axial,
+                lateral_force: sign * c.lateral,
+                arc_length: c.arc_length,
+                contact_angle: sign * c.angle,
+                stress: c.max_stress,
+                energy: n * c.energy,
+                validity: Validity::Valid,
+            }));
+        }
         let u = r * sq / x_r;
         if u >= roller_u_max() {
             return Err(ElasticaError::OutOfRange {
@@ -205,16 +324,7 @@ impl Vsam {
         let arc_length = st.contact.arc_length * x_r;
         let stress = self.config.leaf.youngs_modulus * self.config.leaf.thickness * st.clamp_moment
             / (2.0 * x_r);
-        let validity = if arc_length > self.config.leaf.length {
-            Validity::RollerOffLeaf
-        } else if stress > self.config.leaf.yield_strength {
-            Validity::Overstress
-        } else if stiffness <= 0.0 {
-            Validity::PastTorquePeak
-        } else {
-            Validity::Valid
-        };
-        Ok(LdmPoint {
+        Ok(self.finish(LdmPoint {
             torque,
             stiffness,
             dtorque_dx,
@@ -227,15 +337,30 @@ impl Vsam {
             contact_angle: sign * st.contact.angle,
             stress,
             energy: n * ei / x_r * st.energy,
-            validity,
-        })
+            validity: Validity::Valid,
+        }))
+    }
+
+    /// The point with its validity: the same limits for every profile.
+    fn finish(&self, p: LdmPoint) -> LdmPoint {
+        let validity = if p.arc_length > self.config.leaf.length {
+            Validity::RollerOffLeaf
+        } else if p.stress > self.config.leaf.yield_strength {
+            Validity::Overstress
+        } else if p.stiffness <= 0.0 {
+            Validity::PastTorquePeak
+        } else {
+            Validity::Valid
+        };
+        LdmPoint { validity, ..p }
     }
 
     /// The largest deflection `q_safe` (rad) such that every `|q| <= q_safe` is valid at `x_r`,
     /// capped at the deflection hard stop, and the limit that binds there.
     pub fn safe_deflection(&self, x_r: f64) -> (f64, Validity) {
         let cap = self.config.vsam.deflection_limit;
-        let bad = |q: f64| match self.ldm(x_r, q) {
+        let mut hint = LdmHint::default();
+        let mut bad = |q: f64| match self.ldm_near(x_r, q, &mut hint) {
             Ok(p) => p.validity,
             Err(_) => Validity::PastTorquePeak,
         };
