@@ -27,7 +27,7 @@
 //! theorem, give the derivatives of the forces in `x_r` and `y` that the stiffness needs.
 //!
 //! The integrator is Gragg-Bulirsch-Stoer extrapolation of the modified midpoint rule with a
-//! fixed step sequence (order 10) on a fixed number of macro steps, which never straddle a
+//! fixed step sequence (order 12) on a fixed number of macro steps, which never straddle a
 //! break of the profile (a step, a table node, the leaf end): bounded work, no allocation, no
 //! data-dependent loop but Newton's (at most [`MAX_NEWTON`] iterations, each with at most
 //! [`MAX_HALVINGS`] step halvings).
@@ -36,15 +36,21 @@ use crate::config::LeafSprings;
 use crate::error::ElasticaError;
 use crate::mechanism::elastica::{contact_state, roller_u_max};
 use crate::mechanism::profile::{LeafProfile, Piece, Sections};
-use libm::{sincos, sqrt};
+use libm::sqrt;
 
-/// States integrated: `X, Y, phi`, the strain energy, and the sensitivities of `X, Y, phi` to
-/// `a`, `b`, `X(0)`, `Y(0)`.
-const NZ: usize = 16;
+/// States integrated: `X, Y`, `c = cos(phi)`, `s = sin(phi)` (the slope as its direction, so
+/// that the right-hand side is polynomial but for `1 / EI`: no trigonometry in the loop), the
+/// strain energy, and the sensitivities of `X, Y, c, s` to `a`, `b`, `X(0)`, `Y(0)`.
+const NZ: usize = 21;
+/// States of a Newton shot: the same without the sensitivities to `X(0)`, `Y(0)` (only the
+/// last shot needs them, for the derivatives of the forces).
+const NZ_NEWTON: usize = 13;
+/// Index of the first sensitivity column (`X, Y, c, s, U` before it).
+const SENS: usize = 5;
 /// Extrapolation levels: midpoint substeps `2, 4, ..., 2 LEVELS`.
-const LEVELS: usize = 5;
+const LEVELS: usize = 6;
 /// Macro steps over `[0, s_c]` (more where the profile breaks).
-pub const MACRO_STEPS: usize = 8;
+pub const MACRO_STEPS: usize = 6;
 /// Most Newton iterations of one solve.
 pub const MAX_NEWTON: usize = 40;
 /// Most step halvings in one Newton iteration.
@@ -98,80 +104,99 @@ struct Shot {
     max_stress_at: f64,
 }
 
-/// The right-hand side at `s` on piece `p` (`z` as [`NZ`]).
+/// The right-hand side at `s` on piece `p` (`z` as [`NZ`], or its first [`NZ_NEWTON`]):
+/// `X' = -c`, `Y' = -s`, `c' = -s kappa`, `s' = c kappa`, `kappa = (a X + b Y) / EI`,
+/// `U' = M kappa / 2`, and their variations.
 #[inline(always)]
-fn rhs(p: &Piece, s: f64, z: &[f64; NZ], a: f64, b: f64) -> [f64; NZ] {
+fn rhs<const N: usize>(p: &Piece, s: f64, z: &[f64; N], a: f64, b: f64) -> [f64; N] {
     let inv = 1.0 / p.rigidity(s);
-    let (sn, cs) = sincos(z[2]);
+    let (cs, sn) = (z[2], z[3]);
     let m = a * z[0] + b * z[1];
     let kappa = m * inv;
-    let mut d = [0.0; NZ];
+    let mut d = [0.0; N];
     d[0] = -cs;
     d[1] = -sn;
-    d[2] = kappa;
-    d[3] = 0.5 * m * kappa;
-    // Sensitivities: columns a, b, X(0), Y(0); the forcing of phi' by a and b is X / EI, Y / EI.
+    d[2] = -sn * kappa;
+    d[3] = cs * kappa;
+    d[4] = 0.5 * m * kappa;
+    // Sensitivities: columns a, b, X(0), Y(0); the forcing of kappa by a and b is X / EI, Y / EI.
     let forcing = [z[0] * inv, z[1] * inv, 0.0, 0.0];
-    for (c, f) in forcing.iter().enumerate() {
-        let k = 4 + 3 * c;
-        let (dx, dy, dphi) = (z[k], z[k + 1], z[k + 2]);
-        d[k] = sn * dphi;
-        d[k + 1] = -cs * dphi;
-        d[k + 2] = inv * (a * dx + b * dy) + f;
+    for (c, f) in forcing.iter().enumerate().take((N - SENS) / 4) {
+        let k = SENS + 4 * c;
+        let (dx, dy, dc, ds) = (z[k], z[k + 1], z[k + 2], z[k + 3]);
+        let dkappa = inv * (a * dx + b * dy) + f;
+        d[k] = -dc;
+        d[k + 1] = -ds;
+        d[k + 2] = -ds * kappa - sn * dkappa;
+        d[k + 3] = dc * kappa + cs * dkappa;
     }
     d
 }
 
 /// Bending stress `E t kappa / 2` and its derivative along `s` at state `z`.
 #[inline]
-fn stress(p: &Piece, e: f64, s: f64, z: &[f64; NZ], a: f64, b: f64) -> (f64, f64) {
+fn stress<const N: usize>(p: &Piece, e: f64, s: f64, z: &[f64; N], a: f64, b: f64) -> (f64, f64) {
     let (ei, dei) = p.rigidity_slope(s);
     let t = p.thickness(s);
-    let (sn, cs) = sincos(z[2]);
     let m = a * z[0] + b * z[1];
-    let dm = -(a * cs + b * sn);
+    let dm = -(a * z[2] + b * z[3]);
     let kappa = m / ei;
     let dkappa = (dm * ei - m * dei) / (ei * ei);
     (0.5 * e * t * kappa, 0.5 * e * (p.t1 * kappa + t * dkappa))
 }
 
+/// `1 / ((n_j / n_{j-c})^2 - 1)` of the extrapolation with substeps `n_j = 2 (j + 1)`.
+const fn neville_weights() -> [[f64; LEVELS]; LEVELS] {
+    let mut w = [[0.0; LEVELS]; LEVELS];
+    let mut j = 1;
+    while j < LEVELS {
+        let mut c = 1;
+        while c <= j {
+            let r = (j + 1) as f64 / (j + 1 - c) as f64;
+            w[j][c] = 1.0 / (r * r - 1.0);
+            c += 1;
+        }
+        j += 1;
+    }
+    w
+}
+const NEVILLE: [[f64; LEVELS]; LEVELS] = neville_weights();
+
 /// One macro step of length `h` from `s0`: Gragg-Bulirsch-Stoer, the modified midpoint rule
-/// with `2, 4, ..., 2 LEVELS` substeps extrapolated to zero step (Aitken-Neville in `h^2`).
-fn gbs_step(p: &Piece, s0: f64, h: f64, z0: &[f64; NZ], a: f64, b: f64) -> [f64; NZ] {
+/// with `2, 4, ..., 2 LEVELS` substeps extrapolated to zero step (Aitken-Neville in `h^2`, the
+/// tableau updated in place: `t[c]` holds column `c` of the latest row).
+fn gbs_step<const N: usize>(p: &Piece, s0: f64, h: f64, z0: &[f64; N], a: f64, b: f64) -> [f64; N] {
     let f0 = rhs(p, s0, z0, a, b);
-    // Row j - 1 of the extrapolation tableau, then row j.
-    let mut prev = [[0.0; NZ]; LEVELS];
+    let mut t = [[0.0; N]; LEVELS];
     for j in 0..LEVELS {
         let n = 2 * (j + 1);
         let hh = h / n as f64;
         let mut old = *z0;
-        let mut cur = [0.0; NZ];
-        for k in 0..NZ {
+        let mut cur = [0.0; N];
+        for k in 0..N {
             cur[k] = z0[k] + hh * f0[k];
         }
         for i in 1..n {
             let f = rhs(p, s0 + i as f64 * hh, &cur, a, b);
-            for k in 0..NZ {
+            for k in 0..N {
                 let next = old[k] + 2.0 * hh * f[k];
                 old[k] = cur[k];
                 cur[k] = next;
             }
         }
         let f = rhs(p, s0 + h, &cur, a, b);
-        let mut row = [[0.0; NZ]; LEVELS];
-        for k in 0..NZ {
-            row[0][k] = 0.5 * (cur[k] + old[k] + hh * f[k]);
-        }
-        for c in 1..=j {
-            let ratio = (j + 1) as f64 / (j + 1 - c) as f64;
-            let den = ratio * ratio - 1.0;
-            for k in 0..NZ {
-                row[c][k] = row[c - 1][k] + (row[c - 1][k] - prev[c - 1][k]) / den;
+        let w = &NEVILLE[j];
+        for k in 0..N {
+            let mut v = 0.5 * (cur[k] + old[k] + hh * f[k]);
+            for c in 1..=j {
+                let below = t[c - 1][k];
+                t[c - 1][k] = v;
+                v += (v - below) * w[c];
             }
+            t[j][k] = v;
         }
-        prev = row;
     }
-    prev[LEVELS - 1]
+    t[LEVELS - 1]
 }
 
 impl LeafSolver {
@@ -188,13 +213,26 @@ impl LeafSolver {
     }
 
     /// Integrate from the clamp to `s_c` with forces `(a, b)` from `(X, Y) = (x_r, y)`.
-    fn shoot(&self, x_r: f64, y: f64, a: f64, b: f64, s_c: f64, peak: bool) -> Shot {
-        let mut z = [0.0; NZ];
+    /// With `N = NZ` the last shot (sensitivities to the initial offsets, the peak stress when
+    /// `peak`), with `N = NZ_NEWTON` a Newton shot.
+    fn shoot<const N: usize>(
+        &self,
+        x_r: f64,
+        y: f64,
+        a: f64,
+        b: f64,
+        s_c: f64,
+        peak: bool,
+    ) -> Shot {
+        let mut z = [0.0; N];
         z[0] = x_r;
         z[1] = y;
-        // d/dX(0) and d/dY(0): unit initial perturbations.
-        z[4 + 6] = 1.0;
-        z[4 + 9 + 1] = 1.0;
+        z[2] = 1.0;
+        if N == NZ {
+            // d/dX(0) and d/dY(0): unit initial perturbations.
+            z[SENS + 8] = 1.0;
+            z[SENS + 12 + 1] = 1.0;
+        }
         let e = self.sec.youngs_modulus;
         let pieces = self.sec.pieces();
         let (mut best, mut best_at) = (0.0f64, 0.0);
@@ -242,8 +280,10 @@ impl LeafSolver {
             }
             ei_end = p.rigidity(end);
         }
+        let mut full = [0.0; NZ];
+        full[..N].copy_from_slice(&z);
         Shot {
-            z,
+            z: full,
             ei_end,
             max_stress: best,
             max_stress_at: best_at,
@@ -292,11 +332,11 @@ impl LeafSolver {
             self.closed_form_start(x_r, y)
         };
         let residual = |shot: &Shot, p: &[f64; 3]| {
-            let (sn, cs) = sincos(shot.z[2]);
+            let (cs, sn) = (shot.z[2], shot.z[3]);
             [shot.z[0] / l0, shot.z[1] / l0, (p[0] * sn - p[1] * cs) / f0]
         };
         let norm = |r: &[f64; 3]| r[0].abs().max(r[1].abs()).max(r[2].abs());
-        let mut shot = self.shoot(x_r, y, p[0], p[1], p[2], false);
+        let mut shot = self.shoot::<NZ_NEWTON>(x_r, y, p[0], p[1], p[2], false);
         let mut r = residual(&shot, &p);
         for it in 0..MAX_NEWTON {
             let jac = self.jacobian(&shot, &p, f0, l0);
@@ -314,7 +354,11 @@ impl LeafSolver {
             for _ in 0..MAX_HALVINGS {
                 let q = [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
                 if q[2] > 0.0 {
-                    let s = self.shoot(x_r, y, q[0], q[1], q[2], small);
+                    let s = if small {
+                        self.shoot::<NZ>(x_r, y, q[0], q[1], q[2], true)
+                    } else {
+                        self.shoot::<NZ_NEWTON>(x_r, y, q[0], q[1], q[2], false)
+                    };
                     let rq = residual(&s, &q);
                     // Close to the root the step is taken whole (the residual is then near
                     // round-off and need not decrease).
@@ -350,26 +394,24 @@ impl LeafSolver {
     ) -> ([[f64; 3]; 3], [[f64; 2]; 3]) {
         let z = &shot.z;
         let (a, b) = (p[0], p[1]);
-        let (sn, cs) = sincos(z[2]);
-        // d(a sin phi - b cos phi)/dphi.
-        let g = a * cs + b * sn;
-        let col = |k: usize| (z[k], z[k + 1], z[k + 2]);
-        let (xa, ya, pa) = col(4);
-        let (xb, yb, pb) = col(7);
-        let (xx, yx, px) = col(10);
-        let (xy, yy, py) = col(13);
-        // At s_c: X' = -cos phi, Y' = -sin phi, phi' = M / EI.
+        let (cs, sn) = (z[2], z[3]);
+        // Columns a, b, X(0), Y(0): (dX, dY, dc, ds), and d(a s - b c) along each.
+        let col = |j: usize| {
+            let k = SENS + 4 * j;
+            (z[k], z[k + 1], a * z[k + 3] - b * z[k + 2])
+        };
+        let (xa, ya, ra) = col(0);
+        let (xb, yb, rb) = col(1);
+        let (xx, yx, rx) = col(2);
+        let (xy, yy, ry) = col(3);
+        // At s_c: X' = -c, Y' = -s, (a s - b c)' = kappa (a c + b s).
         let kappa = (a * z[0] + b * z[1]) / shot.ei_end;
         let j = [
             [xa / l0 * f0, xb / l0 * f0, -cs],
             [ya / l0 * f0, yb / l0 * f0, -sn],
-            [(sn + g * pa), (-cs + g * pb), g * kappa / f0 * l0],
+            [sn + ra, -cs + rb, kappa * (a * cs + b * sn) / f0 * l0],
         ];
-        let dxy = [
-            [xx / l0, xy / l0],
-            [yx / l0, yy / l0],
-            [g * px / f0, g * py / f0],
-        ];
+        let dxy = [[xx / l0, xy / l0], [yx / l0, yy / l0], [rx / f0, ry / f0]];
         (j, dxy)
     }
 
@@ -397,7 +439,7 @@ impl LeafSolver {
             arc_length: p[2],
             angle: libm::atan2(b, a),
             clamp_moment: a * x_r + b * y,
-            energy: shot.z[3],
+            energy: shot.z[4],
             max_stress: shot.max_stress,
             max_stress_at: shot.max_stress_at,
             dlateral: [dx[0] * f0, dy[0] * f0],
@@ -694,7 +736,7 @@ mod tests {
         let mut dense = 0.0f64;
         for k in 0..=400 {
             let s = c.arc_length * k as f64 / 400.0;
-            let sh = solver.shoot(x, y, c.lateral, c.axial, s, false);
+            let sh = solver.shoot::<NZ>(x, y, c.lateral, c.axial, s, false);
             let p = solver.sections().piece_at(s);
             dense = dense.max(stress(p, e, s, &sh.z, c.lateral, c.axial).0);
         }

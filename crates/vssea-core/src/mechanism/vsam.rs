@@ -371,16 +371,17 @@ impl Vsam {
             let q = cap * i as f64 / steps as f64;
             let v = bad(q);
             if v != Validity::Valid {
-                let mut hi = q;
+                // The limit found at `hi` (kept, not evaluated again: a shooting solve from
+                // another start may round the other way exactly at the limit).
+                let (mut hi, mut v_hi) = (q, v);
                 for _ in 0..60 {
                     let mid = 0.5 * (lo + hi);
-                    if bad(mid) == Validity::Valid {
-                        lo = mid;
-                    } else {
-                        hi = mid;
+                    match bad(mid) {
+                        Validity::Valid => lo = mid,
+                        v => (hi, v_hi) = (mid, v),
                     }
                 }
-                return (lo, bad(hi));
+                return (lo, v_hi);
             }
             lo = q;
         }
