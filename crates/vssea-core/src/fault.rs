@@ -31,6 +31,12 @@ pub enum SetupError {
     MissingMap,
     /// The torque map was built from another configuration than the plant's.
     MapConfigMismatch,
+    /// The spring model `spring` (the small deflection model, Eqs. 8, 9) holds for uniform
+    /// leaves only, and the configuration's leaf has another profile (use the torque map).
+    UniformLeafOnly {
+        /// The spring model asked for.
+        spring: &'static str,
+    },
     /// An output buffer is too short: `len` values given, `needed` required.
     BufferTooShort {
         /// Values given.
@@ -65,6 +71,10 @@ impl fmt::Display for SetupError {
                     "the torque map was built from a different actuator configuration"
                 )
             }
+            SetupError::UniformLeafOnly { spring } => write!(
+                f,
+                "the {spring} spring holds for uniform leaves, and leaf.profile is not uniform: use the torque map"
+            ),
             SetupError::BufferTooShort { len, needed } => {
                 write!(f, "output buffer holds {len} values, {needed} are needed")
             }

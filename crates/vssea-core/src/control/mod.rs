@@ -21,6 +21,7 @@ pub mod profile;
 use crate::config::ActuatorConfig;
 use crate::control::profile::Sample;
 use crate::fault::{check, Faults, SetupError};
+use crate::mechanism::vsam::{StiffnessInverse, Vsam};
 use crate::plant::sensors::Sensors;
 use libm::cbrt;
 
@@ -334,6 +335,9 @@ pub struct ActuatorController {
     inv_kt2: f64,
     inv_eta: f64,
     k_coef: f64,
+    /// The inverse of the zero-deflection stiffness for a non-uniform leaf profile (uniform
+    /// leaves invert in closed form, `cbrt(k_coef / k)`).
+    k_inverse: Option<StiffnessInverse>,
     x_min: f64,
     x_max: f64,
     /// The last stiffness reference and its roller position (cbrt is the costly part).
@@ -360,6 +364,11 @@ impl ActuatorController {
             inv_kt2: 1.0 / c.motor2.torque_constant,
             inv_eta: 1.0 / c.eta(),
             k_coef: 3.0 * c.leaf.count as f64 * c.leaf_rigidity() * r * r,
+            k_inverse: if c.leaf.profile.is_uniform() {
+                None
+            } else {
+                Some(Vsam::new(c)?.stiffness_inverse())
+            },
             x_min: c.rollers.min + ROLLER_MARGIN,
             x_max: c.rollers.max - ROLLER_MARGIN,
             k_cache: (f64::NAN, f64::NAN),
@@ -405,6 +414,13 @@ impl ActuatorController {
         } else {
             f64::MIN_POSITIVE
         };
+        if let Some(inv) = &self.k_inverse {
+            let (x, dx_dk) = inv.roller(kk);
+            return self.clamp_roller(Sample {
+                value: x,
+                rate: dx_dk * k.rate,
+            });
+        }
         let x = cbrt(self.k_coef / kk);
         self.clamp_roller(Sample {
             value: x,
@@ -421,6 +437,9 @@ impl ActuatorController {
         } else {
             f64::MIN_POSITIVE
         };
+        if self.k_inverse.is_some() {
+            return self.roller_for_stiffness(k);
+        }
         let x = if kk == self.k_cache.0 {
             self.k_cache.1
         } else {

@@ -95,6 +95,68 @@ pub struct Vsam {
     shooting: Option<LeafSolver>,
 }
 
+/// Nodes of a [`StiffnessInverse`] table.
+pub const STIFFNESS_INVERSE_NODES: usize = 65;
+
+/// The roller position for a zero-deflection stiffness over the roller travel, for a leaf
+/// whose `k0(x_r) = n r^2 / C(x_r)` has no closed-form inverse (a non-uniform profile): a cubic
+/// Hermite table of `ln x_r` in `ln k`, on nodes evenly spaced in `ln k` with exact slopes
+/// `d ln x / d ln k = -C / (2 x D)`. Bounded lookups (no search), no allocation, `no_std`: what
+/// the stiffness loop holds. Within 1e-10 of the exact inverse for a tapered leaf, 4e-9 for a
+/// stepped one (whose `k0` has a jump in its third derivative at each step; `tests/leaf_profile.rs`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StiffnessInverse {
+    ln_k_lo: f64,
+    h: f64,
+    inv_h: f64,
+    /// `[ln x_r, d ln x_r / d ln k]` at node `i` (`ln k = ln_k_lo + i h`).
+    node: [[f64; 2]; STIFFNESS_INVERSE_NODES],
+}
+
+impl StiffnessInverse {
+    /// Roller position (m) and `d x_r / d k` (m per Nm/rad) for stiffness `k` (Nm/rad). Outside
+    /// the travel's stiffness range (or for `k <= 0`), the end of the travel and a zero slope.
+    #[inline]
+    pub fn roller(&self, k: f64) -> (f64, f64) {
+        let last = (STIFFNESS_INVERSE_NODES - 1) as f64;
+        let f = if k > 0.0 {
+            (libm::log(k) - self.ln_k_lo) * self.inv_h
+        } else if k.is_nan() {
+            k
+        } else {
+            0.0
+        };
+        let (f, inside) = if f < 0.0 {
+            (0.0, false)
+        } else if f > last {
+            (last, false)
+        } else if f >= 0.0 {
+            (f, true)
+        } else {
+            // NaN: propagate.
+            (f, false)
+        };
+        let i = if f >= last {
+            STIFFNESS_INVERSE_NODES - 2
+        } else {
+            f as usize
+        };
+        let t = f - i as f64;
+        let (a, b) = (self.node[i], self.node[i + 1]);
+        let (t2, t3) = (t * t, t * t * t);
+        let h = self.h;
+        let ln_x = (2.0 * t3 - 3.0 * t2 + 1.0) * a[0]
+            + (t3 - 2.0 * t2 + t) * h * a[1]
+            + (3.0 * t2 - 2.0 * t3) * b[0]
+            + (t3 - t2) * h * b[1];
+        let slope = ((6.0 * t2 - 6.0 * t) * (a[0] - b[0])) * self.inv_h
+            + (3.0 * t2 - 4.0 * t + 1.0) * a[1]
+            + (3.0 * t2 - 2.0 * t) * b[1];
+        let x = libm::exp(ln_x);
+        (x, if inside { x / k * slope } else { 0.0 })
+    }
+}
+
 /// The last contact of a run of [`Vsam::ldm_near`] calls: its solution (and derivatives)
 /// start the next shooting solve nearby. A cache only: a result does not depend on it beyond
 /// round-off (the solve converges to the same root to ~1e-15). Unused for uniform leaves.
@@ -194,6 +256,41 @@ impl Vsam {
             x = next;
         }
         x
+    }
+
+    /// The table inverting the zero-deflection stiffness over the roller travel (any profile;
+    /// uniform leaves invert in closed form, `roller_for_stiffness`).
+    pub fn stiffness_inverse(&self) -> StiffnessInverse {
+        let (x_lo, x_hi) = self.roller_limits();
+        let (k_lo, k_hi) = (
+            self.zero_deflection_stiffness(x_hi),
+            self.zero_deflection_stiffness(x_lo),
+        );
+        let ln_k_lo = libm::log(k_lo);
+        let h = (libm::log(k_hi) - ln_k_lo) / (STIFFNESS_INVERSE_NODES - 1) as f64;
+        let mut node = [[0.0; 2]; STIFFNESS_INVERSE_NODES];
+        for (i, n) in node.iter_mut().enumerate() {
+            let x = match i {
+                0 => x_hi,
+                _ if i == STIFFNESS_INVERSE_NODES - 1 => x_lo,
+                _ => self.roller_for_stiffness(libm::exp(ln_k_lo + i as f64 * h)),
+            };
+            // d ln k0 / d ln x = -x C' / C = -2 x D / C (uniform: -3).
+            let dlnk = match &self.shooting {
+                None => -3.0,
+                Some(s) => {
+                    let (c, d) = s.sections().compliance(x);
+                    -2.0 * x * d / c
+                }
+            };
+            *n = [libm::log(x), 1.0 / dlnk];
+        }
+        StiffnessInverse {
+            ln_k_lo,
+            h,
+            inv_h: 1.0 / h,
+            node,
+        }
     }
 
     /// `3 n EI r^2 / x_r^3` of Eqs. 8, 9: the zero-deflection stiffness (for any profile).

@@ -646,17 +646,31 @@ impl<'a> Plant<'a> {
         let c = config;
         let n = c.gear.ratio;
         let a = c.leaf.count as f64 * c.leaf_rigidity() * c.vsam.lever_radius * c.vsam.lever_radius;
+        // Eqs. 8, 9 are of uniform leaves; another profile's spring is its map.
+        let uniform_only = |spring| {
+            if c.leaf.profile.is_uniform() {
+                Ok(())
+            } else {
+                Err(SetupError::UniformLeafOnly { spring })
+            }
+        };
         let spring = match opts.spring {
             SpringModel::Map => Spring::Map(map.ok_or(SetupError::MissingMap)?),
-            SpringModel::SmallDeflection => Spring::Sdm { a, eq11: None },
-            SpringModel::SmallDeflectionEq11 => Spring::Sdm {
-                a,
-                eq11: Some((
-                    c.leaf.count as f64 * c.vsam.lever_radius,
-                    2.0 * c.leaf_rigidity(),
-                    c.vsam.lever_radius,
-                )),
-            },
+            SpringModel::SmallDeflection => {
+                uniform_only("small deflection (Eq. 8)")?;
+                Spring::Sdm { a, eq11: None }
+            }
+            SpringModel::SmallDeflectionEq11 => {
+                uniform_only("small deflection (Eqs. 8, 11)")?;
+                Spring::Sdm {
+                    a,
+                    eq11: Some((
+                        c.leaf.count as f64 * c.vsam.lever_radius,
+                        2.0 * c.leaf_rigidity(),
+                        c.vsam.lever_radius,
+                    )),
+                }
+            }
             SpringModel::Linear { stiffness } => Spring::Linear {
                 k: check("plant.spring.stiffness", stiffness, 0.0, 1e9)?,
             },
