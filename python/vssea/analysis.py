@@ -232,8 +232,12 @@ def modulation_energy(run, *, start: float | None = None, end: float = math.inf)
 
 
 def _roller_for(config: ActuatorConfig, k0: float) -> float:
-    c = 3.0 * config["leaf.count"] * config.leaf_rigidity * config["vsam.lever_radius"] ** 2
-    return min(max((c / k0) ** (1.0 / 3.0), config["rollers.min"]), config["rollers.max"])
+    """The roller position (m) with zero-deflection stiffness ``k0`` (Nm/rad), on the travel: the
+    core's inverse (``cbrt(3 n E I r^2 / k0)`` for a uniform leaf, the profile's otherwise)."""
+    from .mechanics import Vsam
+
+    x = float(Vsam(config).roller_for_stiffness(float(k0)))
+    return min(max(x, config["rollers.min"]), config["rollers.max"])
 
 
 def linearize(config: ActuatorConfig | None = None, stiffness: float = 985.0, deflection: float = 0.0, map=None):

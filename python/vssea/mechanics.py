@@ -46,7 +46,7 @@ class LdmResult:
     contact_angle: float | np.ndarray
     """Leaf slope at the contact, rad."""
     stress: float | np.ndarray
-    """Peak bending stress at the clamp, Pa."""
+    """Peak bending stress along the leaf, Pa (at the clamp for a uniform leaf)."""
     energy: float | np.ndarray
     """Elastic energy in all leaves, J."""
     valid: bool | np.ndarray
@@ -74,7 +74,11 @@ def _reasons(codes: np.ndarray) -> np.ndarray:
 
 
 class Vsam:
-    """The mechanism of an :class:`~vssea.ActuatorConfig`: SDM (Eqs. 8, 9, 11) and LDM."""
+    """The mechanism of an :class:`~vssea.ActuatorConfig`: SDM (Eqs. 8, 9, 11) and LDM.
+
+    A uniform leaf (the default ``leaf.profile``) is solved in closed form; any other profile
+    (``ActuatorConfig.with_leaf_profile``) by the core's shooting solver (docs/mechanics.md,
+    section 7), and its SDM is Eq. 8 with the profile's zero-deflection stiffness."""
 
     def __init__(self, config: _core.ActuatorConfig) -> None:
         self._raw = _core.Vsam(config)
@@ -93,6 +97,24 @@ class Vsam:
     def stiffness_range(self) -> tuple[float, float]:
         """Zero-deflection stiffness ``(softest, stiffest)``, Nm/rad."""
         return self._raw.stiffness_range()
+
+    @property
+    def is_shooting(self) -> bool:
+        """Whether the leaves are solved by shooting (a non-uniform ``leaf.profile``)."""
+        return self._raw.is_shooting
+
+    def zero_deflection_stiffness(self, x_r):
+        """Stiffness at q = 0 at roller position ``x_r`` (m), Nm/rad: ``3 n E I r^2 / x_r^3`` for a
+        uniform leaf, ``n r^2 / C(x_r)`` with the compliance ``C(x) = int_0^x (x - s)^2 / EI(s) ds``
+        for any profile."""
+        shape, scalar, (x,) = flat(x_r)
+        return shaped(self._raw.zero_deflection_stiffness(x), shape, scalar)
+
+    def roller_for_stiffness(self, k):
+        """Roller position (m, not clamped to the travel) whose zero-deflection stiffness is ``k``
+        (Nm/rad): the inverse of :meth:`zero_deflection_stiffness` (closed form for a uniform leaf)."""
+        shape, scalar, (kk,) = flat(k)
+        return shaped(self._raw.roller_for_stiffness(kk), shape, scalar)
 
     def _sdm(self, x_r, q, k: int):
         shape, scalar, (x, qq) = flat(x_r, q)

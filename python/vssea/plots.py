@@ -32,8 +32,7 @@ def _roller_positions(vsam: Vsam, n: int = 5) -> np.ndarray:
     soft, stiff = vsam.stiffness_range()
     ks = np.geomspace(soft, stiff, n)
     lo, hi = vsam.roller_limits
-    c = 3.0 * vsam.config["leaf.count"] * vsam.config.leaf_rigidity * vsam.config["vsam.lever_radius"] ** 2
-    return np.clip(np.cbrt(c / ks), lo, hi)
+    return np.clip(vsam.roller_for_stiffness(ks), lo, hi)
 
 
 def _curves(vsam: Vsam, x: float, n: int = 200):

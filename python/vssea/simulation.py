@@ -32,7 +32,7 @@ import numpy as np
 
 from . import _core
 from ._core import ScenarioError
-from .mechanics import TorqueMap
+from .mechanics import TorqueMap, Vsam
 
 __all__ = [
     "CHANNELS",
@@ -393,8 +393,9 @@ def _fig12_wall() -> dict:
 def _deflection_for_torque(sim: Simulator, k: float, tau: float) -> float:
     """Deflection at which the map's spring torque is ``tau`` at stiffness ``k`` (bisection)."""
     m, c = sim.map, sim.config
-    # The roller position the stiffness loop sets for k (control.rs: cbrt(3 n E I r^2 / k)).
-    x = (3 * c["leaf.count"] * c.leaf_rigidity * c["vsam.lever_radius"] ** 2 / k) ** (1 / 3)
+    # The roller position the stiffness loop sets for k (the core's inverse: for a uniform leaf
+    # cbrt(3 n E I r^2 / k), as the controller computes it).
+    x = float(Vsam(c).roller_for_stiffness(k))
     lo, hi = 0.0, 0.45
     for _ in range(60):
         mid = 0.5 * (lo + hi)

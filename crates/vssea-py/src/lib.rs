@@ -15,6 +15,7 @@ use pyo3::types::PyDict;
 use vssea_core::config::{ConfigFileError, FIELDS};
 use vssea_core::map::{BuildOptions, TorqueMap as CoreMap};
 use vssea_core::mechanism::elastica::{self, RollerContact, TipLoad};
+use vssea_core::mechanism::profile::{LeafProfile, ProfileError, ProfileKind};
 use vssea_core::mechanism::vsam::{LdmPoint, Validity, Vsam as CoreVsam};
 use vssea_core::{
     ActuatorConfig as CoreConfig, ConfigError as CoreConfigError,
@@ -206,10 +207,93 @@ impl ActuatorConfig {
         self.0.max_output_speed()
     }
 
-    /// Bending rigidity of one leaf `E I`, N m^2.
+    /// Bending rigidity of one leaf `E I`, N m^2 (of the section `leaf.width` x
+    /// `leaf.thickness`: the clamp's for a uniform or tapered leaf).
     #[getter]
     fn leaf_rigidity(&self) -> f64 {
         self.0.leaf_rigidity()
+    }
+
+    /// Volume of one leaf from its profile, m^3.
+    #[getter]
+    fn leaf_volume(&self) -> f64 {
+        self.0.leaf.volume()
+    }
+
+    /// The leaf profile (`[leaf.profile]`): a dict with `kind` (`"uniform"`, `"tapered"`,
+    /// `"stepped"`, `"table"`) and that kind's keys (m; `rigidity` N m^2).
+    #[getter]
+    fn leaf_profile<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let p = &self.0.leaf.profile;
+        d.set_item("kind", p.kind().name())?;
+        match p {
+            LeafProfile::Uniform => {}
+            LeafProfile::Tapered {
+                width_tip,
+                thickness_tip,
+            } => {
+                d.set_item("width_tip", width_tip)?;
+                d.set_item("thickness_tip", thickness_tip)?;
+            }
+            LeafProfile::Stepped {
+                end,
+                width,
+                thickness,
+            } => {
+                d.set_item("end", end.as_slice().to_vec())?;
+                d.set_item("width", width.as_slice().to_vec())?;
+                d.set_item("thickness", thickness.as_slice().to_vec())?;
+            }
+            LeafProfile::Table {
+                s,
+                rigidity,
+                thickness,
+            } => {
+                d.set_item("s", s.as_slice().to_vec())?;
+                d.set_item("rigidity", rigidity.as_slice().to_vec())?;
+                d.set_item("thickness", thickness.as_slice().to_vec())?;
+            }
+        }
+        Ok(d)
+    }
+
+    /// A copy with the leaf profile `kind` and its keys (see `leaf_profile`), validated.
+    #[pyo3(signature = (kind, *, width_tip=None, thickness_tip=None, end=None, width=None, thickness=None, s=None, rigidity=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn with_leaf_profile(
+        &self,
+        kind: &str,
+        width_tip: Option<f64>,
+        thickness_tip: Option<f64>,
+        end: Option<Vec<f64>>,
+        width: Option<Vec<f64>>,
+        thickness: Option<Vec<f64>>,
+        s: Option<Vec<f64>>,
+        rigidity: Option<Vec<f64>>,
+    ) -> R<Self> {
+        let k = ProfileKind::from_name(kind).ok_or_else(|| {
+            let names: Vec<&str> = ProfileKind::ALL.iter().map(|(_, n)| *n).collect();
+            Error(ConfigError::new_err(format!(
+                "leaf.profile.kind = {kind:?} is not one of {}",
+                names.join(", ")
+            )))
+        })?;
+        let profile = LeafProfile::from_parts(
+            k,
+            width_tip,
+            thickness_tip,
+            end.as_deref(),
+            width.as_deref(),
+            thickness.as_deref(),
+            s.as_deref(),
+            rigidity.as_deref(),
+        )
+        .map_err(|e: ProfileError| Error(ConfigError::new_err(e.to_string())))?;
+        let mut c = self.0;
+        c.leaf.profile = profile;
+        c.validate()?;
+        Ok(ActuatorConfig(c))
     }
 
     fn __repr__(&self) -> String {
@@ -373,6 +457,37 @@ impl Vsam {
     /// `(softest, stiffest)` zero-deflection stiffness, Nm/rad.
     fn stiffness_range(&self) -> (f64, f64) {
         self.0.stiffness_range()
+    }
+
+    /// Whether the leaves are solved by shooting (a non-uniform profile).
+    #[getter]
+    fn is_shooting(&self) -> bool {
+        self.0.is_shooting()
+    }
+
+    /// Zero-deflection stiffness at each roller position, Nm/rad.
+    fn zero_deflection_stiffness<'py>(
+        &self,
+        py: Python<'py>,
+        x_r: PyReadonlyArray1<'py, f64>,
+    ) -> R<Arr<'py>> {
+        let x = slice("x_r", &x_r)?;
+        let v = &self.0;
+        let out: Vec<f64> =
+            py.detach(|| x.iter().map(|&x| v.zero_deflection_stiffness(x)).collect());
+        Ok(PyArray1::from_vec(py, out))
+    }
+
+    /// Roller position (m, unclamped) for each zero-deflection stiffness `k` (Nm/rad).
+    fn roller_for_stiffness<'py>(
+        &self,
+        py: Python<'py>,
+        k: PyReadonlyArray1<'py, f64>,
+    ) -> R<Arr<'py>> {
+        let k = slice("k", &k)?;
+        let v = &self.0;
+        let out: Vec<f64> = py.detach(|| k.iter().map(|&k| v.roller_for_stiffness(k)).collect());
+        Ok(PyArray1::from_vec(py, out))
     }
 
     /// SDM (Eqs. 8, 9, 11): `(torque, stiffness, axial_force, motor2_torque)`.

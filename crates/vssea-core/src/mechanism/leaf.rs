@@ -235,12 +235,11 @@ impl LeafSolver {
         }
         let e = self.sec.youngs_modulus;
         let pieces = self.sec.pieces();
+        // The largest stress at a node, and the interval whose interpolant peaks highest inside
+        // it (the estimate; its piece, start, length, state at the start, end slopes).
         let (mut best, mut best_at) = (0.0f64, 0.0);
-        let mut last = (pieces[0], 0.0, 0.0);
-        if peak {
-            let (st, ds) = stress(&pieces[0], e, 0.0, &z, a, b);
-            (best, last.1, last.2) = (st, st, ds);
-        }
+        let mut est = 0.0f64;
+        let mut inner: Option<(Piece, f64, f64, [f64; N], f64, f64)> = None;
         let mut ei_end = pieces[0].rigidity(0.0);
         for p in pieces {
             if p.s0 >= s_c {
@@ -258,27 +257,69 @@ impl LeafSolver {
                 }
             };
             let h = len / m as f64;
+            // The stress at the piece's start with its own section (it jumps at a step).
+            let mut last = (0.0, 0.0);
+            if peak {
+                last = stress(p, e, p.s0, &z, a, b);
+                if last.0 > best {
+                    (best, best_at) = (last.0, p.s0);
+                }
+            }
             for k in 0..m {
                 let s0 = p.s0 + k as f64 * h;
+                let z0 = z;
                 z = gbs_step(p, s0, h, &z, a, b);
                 if peak {
                     let s1 = if k + 1 == m { end } else { s0 + h };
                     let (st, ds) = stress(p, e, s1, &z, a, b);
-                    // The stress between the nodes: its cubic Hermite interpolant's maximum
-                    // where the slope turns from rising to falling.
-                    if last.2 > 0.0 && ds < 0.0 {
-                        let (v, at) = hermite_max(last.1, st, last.2 * h, ds * h);
-                        if v > best {
-                            (best, best_at) = (v, s0 + at * h);
+                    // Between the nodes: the maximum of the stress's cubic Hermite interpolant
+                    // where its slope turns from rising to falling (refined below).
+                    if last.1 > 0.0 && ds < 0.0 {
+                        let (v, _) = hermite_max(last.0, st, last.1 * h, ds * h);
+                        if v > est.max(best) {
+                            est = v;
+                            inner = Some((*p, s0, h, z0, last.1, ds));
                         }
                     }
                     if st > best {
                         (best, best_at) = (st, s1);
                     }
-                    last = (*p, st, ds);
+                    last = (st, ds);
                 }
             }
             ei_end = p.rigidity(end);
+        }
+        // An interior peak above every node: regula falsi (Illinois) on the stress slope across
+        // its interval, integrating from the interval's start to each trial point (at most 8
+        // steps); the peak is the largest stress evaluated (the interpolant's own estimate,
+        // which may overshoot, is not used).
+        if let Some((p, s0, h, z0, d0, d1)) = inner.filter(|_| est > best) {
+            let (mut lo, mut hi, mut f_lo, mut f_hi) = (0.0, 1.0, d0, d1);
+            let mut side = 0;
+            for _ in 0..8 {
+                let u = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+                let zu = gbs_step(&p, s0, u * h, &z0, a, b);
+                let (st, ds) = stress(&p, e, s0 + u * h, &zu, a, b);
+                if st > best {
+                    (best, best_at) = (st, s0 + u * h);
+                }
+                if ds > 0.0 {
+                    (lo, f_lo) = (u, ds);
+                    if side == 1 {
+                        f_hi *= 0.5;
+                    }
+                    side = 1;
+                } else {
+                    (hi, f_hi) = (u, ds);
+                    if side == -1 {
+                        f_lo *= 0.5;
+                    }
+                    side = -1;
+                }
+                if hi - lo < 1e-9 {
+                    break;
+                }
+            }
         }
         let mut full = [0.0; NZ];
         full[..N].copy_from_slice(&z);

@@ -469,6 +469,13 @@ impl LeafProfile {
     }
 }
 
+impl LeafSprings {
+    /// Volume of one leaf from its profile, m^3 (uniform: `length width thickness`).
+    pub fn volume(&self) -> f64 {
+        LeafProfile::sections(self).volume()
+    }
+}
+
 /// Why `[leaf.profile]` could not be assembled (before its values are validated).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ProfileError {
