@@ -41,7 +41,7 @@ def test_tracking_and_disturbance_metrics():
 def test_linearisation_matches_eq1(config, torque_map):
     plant = A.linearize(config, 985.0, 0.0, torque_map)
     assert isinstance(plant, control.StateSpace)
-    assert plant.input_labels == ["tau_m", "tau_l"] and plant.output_labels == ["q_g", "q_l", "deflection", "tau_s"]
+    assert plant.input_labels == ["tau_m", "tau_l", "x_r"] and plant.output_labels == ["q_g", "q_l", "deflection", "tau_s"]
     n = config["gear.ratio"]
     jg = n**2 * config["motor1.inertia"] + config["gear.inertia"]
     jl = config["link.inertia"]
@@ -69,7 +69,7 @@ def test_linearisation_against_the_simulator(config, torque_map):
     jg = n**2 * config["motor1.inertia"] + config["gear.inertia"]
     jl = config["link.inertia"]
     a[1, 0], a[1, 2], a[3, 0], a[3, 2] = -k / jg, k / jg, k / jl, -k / jl
-    lin = control.ss(a, plant.B, plant.C, plant.D)
+    lin = control.ss(a, plant.B[:, :2], plant.C, plant.D[:, :2])
     u = np.vstack([r["tau_m"], r["tau_l"]])
     resp = control.forced_response(lin, T=r.t, U=u)
     # ZOH held torque vs linear interpolation: agree to ~1e-4 rad on the link.

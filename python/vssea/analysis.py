@@ -6,17 +6,22 @@ Every function takes plain arrays (time in s, signals in their own units) or a
 their names' docs. Times are absolute (the run's clock), durations relative to the event.
 
 Linearisation (:func:`linearize`). Eq. 1 referred to the gear output (``q_g = q_m1 / N``,
-``tau_m = N kt1 i1`` as in the PIDs), with motor 2 holding the rollers (``x_r`` fixed, so the
-third body drops out) and the spring replaced by its tangent at the operating deflection:
+``tau_m = N kt1 i1`` as in the PIDs), with the roller position ``x_r`` an input (motor 2 and
+its loop set it, so the third body drops out) and the spring replaced by its tangent plane at
+the operating point ``(x_r0, q0)``, ``tau_s ~ tau_s0 + k dq + k_x dx_r``:
 
-    J_g w_g' = tau_m - b_g w_g + k (q_l - q_g) + b_rel (w_l - w_g)
-    J_l w_l' = -k (q_l - q_g) - b_rel (w_l - w_g) - b_l w_l - tau_l
+    J_g w_g' = tau_m - b_g w_g + k (q_l - q_g) + k_x x_r + b_rel (w_l - w_g)
+    J_l w_l' = -k (q_l - q_g) - k_x x_r - b_rel (w_l - w_g) - b_l w_l - tau_l
 
-with ``J_g = N^2 J_m1 + J_gear``, ``b_g = N^2 b_m1 + b_gear`` (Eq. 1's ``J~_m1``, ``b~_m1``
-times ``N^2``), ``k = d tau_s / dq`` from the torque map at the roller position that gives the
-requested zero-deflection stiffness (``x_r = cbrt(3 n E I r^2 / k0)``, as the stiffness loop sets
-it) and the operating deflection ``q0``. Coulomb terms are dropped (not linearisable at rest;
-the prototype has none). The spring mode's natural frequency is about
+in deviations from the operating point (an equilibrium with ``tau_m0 = tau_l0 = -tau_s0``), with
+``J_g = N^2 J_m1 + J_gear``, ``b_g = N^2 b_m1 + b_gear`` (Eq. 1's ``J~_m1``, ``b~_m1`` times
+``N^2``), ``k = d tau_s / dq`` and ``k_x = d tau_s / d x_r`` (the stiffness channel; 0 at
+``q0 = 0``, where the spring holds no torque) from the torque map at the roller position that
+gives the requested zero-deflection stiffness (the core's inverse, as the stiffness loop sets
+it: ``x_r = cbrt(3 n E I r^2 / k0)`` for a uniform leaf). Coulomb terms are dropped (not
+linearisable at rest; the prototype has none). :func:`discretize` gives the model the 1 ms loop
+sees (zero-order hold, python-control's ``c2d``) and :func:`export_linear_model` writes both to
+JSON. The spring mode's natural frequency is about
 ``sqrt(k (1/J_g + 1/J_l))``. :func:`closed_loop` closes one of the PIDs of Eqs. 12-14 around it
 (continuous, derivative through the sensors' 50 Hz first-order filter; the 1 ms sampling is not
 modelled), and :func:`stiffness_sweep` tabulates natural frequency and closed-loop bandwidth
@@ -40,7 +45,10 @@ __all__ = [
     "closed_loop",
     "closed_loop_poles",
     "damping_sweep",
+    "discretize",
     "disturbance_rejection",
+    "export_linear_model",
+    "operating_point",
     "force_tracking_error",
     "linearize",
     "loop_damping",
@@ -242,29 +250,151 @@ def _roller_for(config: ActuatorConfig, k0: float) -> float:
 
 def linearize(config: ActuatorConfig | None = None, stiffness: float = 985.0, deflection: float = 0.0, map=None):
     """Eq. 1 linearised at zero-deflection stiffness ``stiffness`` (Nm/rad) and ``deflection`` (rad),
-    as a python-control ``StateSpace``.
+    as a python-control ``StateSpace`` (continuous time).
 
     States ``q_g, w_g, q_l, w_l`` (rad, rad/s, gear output side); inputs ``tau_m`` (Nm at the gear
-    output) and ``tau_l`` (Nm, Eq. 1's sign); outputs ``q_g, q_l, deflection`` (rad) and
-    ``tau_s`` (Nm). The local stiffness comes from ``map`` (default: the configuration's
-    256 x 256 map). See the module doc for the equations.
+    output), ``tau_l`` (Nm, Eq. 1's sign) and ``x_r`` (m, the roller position); outputs
+    ``q_g, q_l, deflection`` (rad) and ``tau_s`` (Nm); all in deviations from the operating
+    point (:func:`operating_point`). The spring's tangent comes from ``map`` (default: the
+    configuration's 256 x 256 map). See the module doc for the equations.
     """
     import control
 
     a, b, c, d = _plant_matrices(config, stiffness, deflection, map)
-    return control.ss(
-        a, b, c, d, states=["q_g", "w_g", "q_l", "w_l"], inputs=["tau_m", "tau_l"], outputs=["q_g", "q_l", "deflection", "tau_s"]
-    )
+    return control.ss(a, b, c, d, states=STATES, inputs=INPUTS, outputs=OUTPUTS)
 
 
-def _plant_matrices(config, stiffness, deflection, map):
-    """``A, B, C, D`` of :func:`linearize` as numpy arrays (no python-control needed)."""
+STATES = ["q_g", "w_g", "q_l", "w_l"]
+"""States of :func:`linearize` (rad, rad/s, rad, rad/s)."""
+INPUTS = ["tau_m", "tau_l", "x_r"]
+"""Inputs of :func:`linearize` (Nm, Nm, m)."""
+OUTPUTS = ["q_g", "q_l", "deflection", "tau_s"]
+"""Outputs of :func:`linearize` (rad, rad, rad, Nm)."""
+UNITS = {
+    "q_g": "rad",
+    "w_g": "rad/s",
+    "q_l": "rad",
+    "w_l": "rad/s",
+    "tau_m": "Nm",
+    "tau_l": "Nm",
+    "x_r": "m",
+    "deflection": "rad",
+    "tau_s": "Nm",
+}
+"""Unit of every state, input and output name."""
+
+#: Step of the central difference of the map's torque along x_r (m): inside a cell the torque
+#: interpolant is a cubic in x_r, so the difference is exact to ~(h / hx)^2 of its curvature.
+_DX = 1e-7
+
+
+def operating_point(config: ActuatorConfig | None = None, stiffness: float = 985.0, deflection: float = 0.0, map=None) -> dict:
+    """The point :func:`linearize` expands about: ``x_r`` (m, the roller position for zero-deflection
+    ``stiffness``), ``deflection`` (rad), ``tau_s`` (Nm, the spring torque there), ``k`` (Nm/rad,
+    ``d tau_s / dq``) and ``k_x`` (Nm/m, ``d tau_s / d x_r``, central difference of the map's
+    torque), the inputs that hold it at rest ``tau_m = tau_l = -tau_s`` (Nm), and ``map``."""
     from .mechanics import TorqueMap
 
     cfg = config if config is not None else ActuatorConfig.paper_prototype()
     m = map if map is not None else TorqueMap.build(cfg)
     x_r = _roller_for(cfg, stiffness)
-    k = float(m.stiffness(x_r, deflection))
+    q0 = float(deflection)
+    lo, hi = cfg["rollers.min"], cfg["rollers.max"]
+    # One-sided at the ends of the travel (the map clamps x_r beyond them).
+    xa, xb = max(x_r - _DX, lo), min(x_r + _DX, hi)
+    k_x = float((m.torque(xb, q0) - m.torque(xa, q0)) / (xb - xa))
+    tau = float(m.torque(x_r, q0))
+    return {
+        "x_r": x_r,
+        "deflection": q0,
+        "tau_s": tau,
+        "k": float(m.stiffness(x_r, q0)),
+        "k_x": k_x,
+        "tau_m": -tau,
+        "tau_l": -tau,
+        "map": m,
+    }
+
+
+def discretize(plant, dt: float = 1e-3):
+    """The continuous model of :func:`linearize` as the sampled loop sees it: inputs held over each
+    period ``dt`` (s; default the paper's 1 ms, Sec. IV), zero-order hold (python-control's
+    ``c2d``). ``x[k+1] = Ad x[k] + Bd u[k]``, ``y[k] = Cd x[k] + Dd u[k]`` with
+    ``Ad = expm(A dt)``, ``Bd = int_0^dt expm(A s) ds B``."""
+    import control
+
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ScenarioError(f"discretize: dt = {dt} must be a positive number of seconds")
+    return control.c2d(plant, dt, method="zoh")
+
+
+def export_linear_model(
+    path,
+    config: ActuatorConfig | None = None,
+    stiffness: float = 985.0,
+    deflection: float = 0.0,
+    map=None,
+    dt: float = 1e-3,
+) -> dict:
+    """Write the linear model at ``(stiffness, deflection)`` to ``path`` as JSON: the continuous
+    ``A, B, C, D``, the discrete ``Ad, Bd, Cd, Dd`` (zero-order hold, period ``dt`` s), the
+    state / input / output names with their units, and the operating point (values in SI units,
+    matrices as lists of rows). Returns what it wrote."""
+    import json
+    import os
+
+    cfg = config if config is not None else ActuatorConfig.paper_prototype()
+    op = operating_point(cfg, stiffness, deflection, map)
+    plant = linearize(cfg, stiffness, deflection, op["map"])
+    disc = discretize(plant, dt)
+
+    def rows(m):
+        return [[float(v) for v in r] for r in np.asarray(m)]
+
+    out = {
+        "format": "vssea-linear-model",
+        "equations": "Eq. 1 of the paper at the gear output, roller position as an input, spring tangent at the "
+        "operating point; deviations from it (vssea.analysis module doc)",
+        "states": STATES,
+        "inputs": INPUTS,
+        "outputs": OUTPUTS,
+        "units": UNITS,
+        "operating_point": {
+            "stiffness_setting": float(stiffness),
+            **{k: v for k, v in op.items() if k != "map"},
+            "units": {
+                "stiffness_setting": "Nm/rad",
+                "x_r": "m",
+                "deflection": "rad",
+                "tau_s": "Nm",
+                "k": "Nm/rad",
+                "k_x": "Nm/m",
+                "tau_m": "Nm",
+                "tau_l": "Nm",
+            },
+        },
+        "continuous": {"A": rows(plant.A), "B": rows(plant.B), "C": rows(plant.C), "D": rows(plant.D)},
+        "discrete": {
+            "dt": float(dt),
+            "hold": "zero-order",
+            "A": rows(disc.A),
+            "B": rows(disc.B),
+            "C": rows(disc.C),
+            "D": rows(disc.D),
+        },
+        "config_toml": cfg.to_toml_string(),
+    }
+    with open(os.fspath(path), "w") as f:
+        json.dump(out, f, indent=1, allow_nan=False)
+        f.write("\n")
+    return out
+
+
+def _plant_matrices(config, stiffness, deflection, map):
+    """``A, B, C, D`` of :func:`linearize` as numpy arrays (no python-control needed)."""
+    cfg = config if config is not None else ActuatorConfig.paper_prototype()
+    op = operating_point(cfg, stiffness, deflection, map)
+    k, kx = op["k"], op["k_x"]
     n = cfg["gear.ratio"]
     jg = n**2 * cfg["motor1.inertia"] + cfg["gear.inertia"]
     bg = n**2 * cfg["motor1.viscous"] + cfg["gear.viscous"]
@@ -277,9 +407,11 @@ def _plant_matrices(config, stiffness, deflection, map):
             [k / jl, br / jl, -k / jl, -(br + bl) / jl],
         ]
     )
-    b = np.array([[0.0, 0.0], [1.0 / jg, 0.0], [0.0, 0.0], [0.0, -1.0 / jl]])
+    b = np.array([[0.0, 0.0, 0.0], [1.0 / jg, 0.0, kx / jg], [0.0, 0.0, 0.0], [0.0, -1.0 / jl, -kx / jl]])
     c = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0], [-1.0, 0, 1.0, 0], [-k, -br, k, br]])
-    return a, b, c, np.zeros((4, 2))
+    d = np.zeros((4, 3))
+    d[3, 2] = kx
+    return a, b, c, d
 
 
 _LOOP_OUTPUT = {"gear_position": 0, "link_position": 1, "deflection": 2}
