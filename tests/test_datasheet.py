@@ -44,7 +44,10 @@ def test_table_i_row_computed(sheet):
     assert soft == pytest.approx(21.0, abs=0.5) and stiff == pytest.approx(985.0, abs=5)
     assert row["deflection_range"] == "+-25.0 deg"
     assert row["energy_fixed_stiffness"] == "ZEC" and row["energy_modulation"] == "BEC"
-    assert "not computable" in row["torque_density"]
+    # Computed from the mass model (tests/test_mass.py checks the model itself).
+    assert sheet["torque_density"] == pytest.approx(sheet["peak_output_torque"] / sheet["mass"], rel=1e-12)
+    assert row["torque_density"].startswith(f"{sheet['torque_density']:.1f} Nm/kg (")
+    assert sheet["torque_density_low"] < sheet["torque_density"] < sheet["torque_density_high"]
 
 
 def test_change_time_within_paper_and_above_rated_speed_bound(sheet, config):
@@ -178,10 +181,22 @@ def test_written_files(written, sheet):
         "datasheet_stiffness_change.csv",
         "datasheet_families.png",
         "datasheet_energy.png",
+        "datasheet_table_i.csv",
+        "datasheet_mass.csv",
     } <= names
+    # Table I: the paper's eight rows as printed, then the model's.
+    t1 = pd.read_csv(out / "datasheet_table_i.csv", keep_default_na=False, dtype=str)
+    assert list(t1["actuator"]) == [a["actuator"] for a in D.PAPER_TABLE_I_ACTUATORS] + ["VSSEA"]
+    dlr = t1[t1["actuator"] == "DLR-VSJ"].iloc[0]
+    assert (dlr["torque_density"], dlr["modulation_speed"], dlr["stiffness_range"]) == ("22.27", "2350", "50 - 820")
+    assert t1.iloc[-1]["torque_density"] == sheet["table_i"]["torque_density"]
+    mass = pd.read_csv(out / "datasheet_mass.csv")
+    assert mass["count"].mul(mass["unit_mass [kg]"]).sum() == pytest.approx(sheet["mass"])
     meta = json.loads((out / "datasheet.json").read_text())
     assert meta["format"] == "vssea-datasheet" and meta["units"]["change_time_soft_to_stiff"] == "s"
     assert meta["paper_table_i"] == D.PAPER_TABLE_I and meta["paper"]["modulation_speed"]["source"].startswith("Table I")
+    assert meta["paper_table_i_actuators"] == json.loads(json.dumps(D.PAPER_TABLE_I_ACTUATORS))
+    assert meta["units"]["torque_density"] == "Nm/kg" and meta["mass"] == sheet["mass"]
     assert meta["change_time_soft_to_stiff"] == sheet["change_time_soft_to_stiff"]
     steps = pd.read_csv(out / "datasheet_stiffness_change.csv", keep_default_na=False)
     assert list(steps.columns) == [f"{k} [{u}]" if u else k for k, u in D.STEP_UNITS.items()]

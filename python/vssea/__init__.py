@@ -6,7 +6,7 @@ SI units and radians throughout.
 
 from __future__ import annotations
 
-from . import analysis, device, elastica, experiments, protocol, results
+from . import analysis, device, elastica, experiments, mass, protocol, results
 from ._core import ActuatorConfig, ConfigError, ElasticaError, MapError, Pid, VsseaError
 from ._core import __version__ as _core_version
 from .device import CalibrationError, DeviceConfig, DeviceConfigError
@@ -39,6 +39,7 @@ __all__ = [
     "device",
     "elastica",
     "experiments",
+    "mass",
     "protocol",
     "results",
     "profiles",

@@ -31,6 +31,13 @@ in :data:`UNITS`):
   needs to hold the rollers against the leaves' axial force (no help from screw friction: the
   friction model has no static friction), from the model, and as measured in the hold phase.
 
+- **Torque density and mass**: the peak output torque of motor 1 through the gear over the
+  actuator's mass from :mod:`vssea.mass` (catalogue masses of the motors and the harmonic drive,
+  the rest from the geometry and materials), with the range of that model's low and high
+  estimates; the springs' own limit (the largest torque within the safe deflection) beside it.
+- **The other actuators of Table I** (:data:`PAPER_TABLE_I_ACTUATORS`): the paper's values as
+  printed, for comparison; they are data, not computed here.
+
 The paper's numbers are cited where they are used (:data:`PAPER_TABLE_I`, :data:`PAPER`).
 """
 
@@ -45,12 +52,23 @@ import numpy as np
 
 from . import analysis as A
 from . import experiments as E
+from . import mass as M
 from ._core import ActuatorConfig
 from ._tables import Table
 from .mechanics import Vsam
 from .simulation import Simulator, profiles
 
-__all__ = ["PAPER", "PAPER_TABLE_I", "UNITS", "datasheet", "stiffness_change_energy", "tables", "to_markdown", "write"]
+__all__ = [
+    "PAPER",
+    "PAPER_TABLE_I",
+    "PAPER_TABLE_I_ACTUATORS",
+    "UNITS",
+    "datasheet",
+    "stiffness_change_energy",
+    "tables",
+    "to_markdown",
+    "write",
+]
 
 PAPER_TABLE_I = {
     "deflection_range": "+-25 deg",
@@ -62,6 +80,73 @@ PAPER_TABLE_I = {
     "modulation_speed": "3000 Nm/rad/s",
 }
 """The paper's Table I row for the VSSEA, as printed (Table I, Sec. I)."""
+
+_T1 = (
+    "deflection_range",
+    "motion_range",
+    "stiffness_range",
+    "energy_fixed_stiffness",
+    "energy_modulation",
+    "torque_density",
+    "modulation_speed",
+)
+
+
+def _actuator(name, ref, values, numbers):
+    row = {"actuator": name, "reference": ref, **dict(zip(_T1, values, strict=True))}
+    keys = ("deflection_range_deg", "stiffness_min", "stiffness_max", "torque_density_value", "modulation_speed_value")
+    return {**row, **dict(zip(keys, numbers, strict=True))}
+
+
+PAPER_TABLE_I_ACTUATORS = [
+    _actuator(
+        "VSSEA",
+        "this paper",
+        ("+-25", "no limitation", "20 - 1000 [b]", "ZEC", "BEC", "35.72", "3000"),
+        (25.0, 20.0, 1000.0, 35.72, 3000.0),
+    ),
+    _actuator("Maccepa", "[28]", ("+-60", "+-90 [c]", "5 - 110", "NZEC", "NA", "20.83", "40"), (60.0, 5.0, 110.0, 20.83, 40.0)),
+    _actuator(
+        "DLR-VSJ", "[29]", ("+-15", "+-180", "50 - 820", "NZEC", "NA", "22.27", "2350"), (15.0, 50.0, 820.0, 22.27, 2350.0)
+    ),
+    _actuator("AWAS", "[31, 32]", ("+-12", "+-120", "30 - 1500", "ZEC", "NA", "31.1", "420"), (12.0, 30.0, 1500.0, 31.1, 420.0)),
+    _actuator("AWAS-II", "", ("+-18", "+-150", "10 - 10000", "ZEC", "NA", "9.76", "4000"), (18.0, 10.0, 10000.0, 9.76, 4000.0)),
+    _actuator(
+        "vsaUT-II",
+        "[34, 35]",
+        ("+-45", "+-180 [a]", "0.5N - 100", "ZEC", "NBEC", "8.7", "1000"),
+        (45.0, None, 100.0, 8.7, 1000.0),
+    ),
+    _actuator("VSA-I", "[36]", ("+-12", "NA", "250 - 3000 [b]", "ZEC", "BEC", "6.1", "NA"), (12.0, 250.0, 3000.0, 6.1, None)),
+    _actuator(
+        "VSA-II",
+        "[30]",
+        ("+-75", "+-75", "10 - 8000 [b]", "ZEC", "BEC", "Passive (3kg)", "10000"),
+        (75.0, 10.0, 8000.0, None, 10000.0),
+    ),
+]
+"""Every row of the paper's Table I as printed (deflection and motion range in degrees, stiffness
+in Nm/rad, torque density Nm/kg, modulation speed Nm/rad/s; ``reference``: the paper's reference
+numbers, from Table I where it gives them and from Sec. I otherwise; none for AWAS-II),
+with the numbers parsed where the cell is one (``None`` where it is not: "0.5N" of vsaUT-II,
+VSA-I's NA speed, VSA-II's "Passive (3kg)"). The paper's notes: [a] although vsaUT-II's motion
+range is limited, mvsaUT can move without limit; [b] infinite-range stiffness modulation with leaf
+springs; [c] Maccepa's motion range can be increased. ZEC / NZEC: zero / non-zero energy
+consumption holding a stiffness at equilibrium; BEC / NBEC: bounded / unbounded energy in
+infinite-range modulation; NA: cannot modulate over an infinite range. The paper prepared the
+table from the cited papers' experimental results (Table I's note)."""
+
+TABLE_I_UNITS = {
+    "actuator": "",
+    "reference": "",
+    **{k: "" for k in _T1},
+    "deflection_range_deg": "deg",
+    "stiffness_min": "Nm/rad",
+    "stiffness_max": "Nm/rad",
+    "torque_density_value": "Nm/kg",
+    "modulation_speed_value": "Nm/rad/s",
+}
+"""Columns of ``datasheet_table_i.csv`` (the printed cells, then the parsed numbers)."""
 
 PAPER = {
     "stiffness_soft": (21.0, "Nm/rad", "Sec. IV-A (Fig. 9a soft mode), Sec. V"),
@@ -95,6 +180,14 @@ UNITS = {
     "max_output_speed": "rad/s",
     "fig14_soft_max_motor2_current": "A",
     "max_stored_energy": "J (its 'value'; 'stiffness' Nm/rad, 'roller_position' m, 'deflection' rad)",
+    "mass": "kg",
+    "mass_low": "kg",
+    "mass_high": "kg",
+    "torque_density": "Nm/kg",
+    "torque_density_low": "Nm/kg",
+    "torque_density_high": "Nm/kg",
+    "spring_torque": "Nm",
+    "spring_torque_density": "Nm/kg",
 }
 """Unit of every scalar key of :func:`datasheet` (tables: see their column names)."""
 
@@ -333,13 +426,15 @@ def datasheet(
         and "current_limit_m2" not in f14.faults
         and all(s["max_current"] < peak_i for s in steps if s["at"] == "deflection")
     )
+    td = M.torque_density(cfg)
+    parts = M.mass_model(cfg)
     row = {
         "deflection_range": f"+-{math.degrees(lim):.1f} deg",
         "motion_range": "no limitation",
         "stiffness_range": f"{soft:.1f} - {stiff:.1f} Nm/rad",
         "energy_fixed_stiffness": "ZEC" if hold_load == 0.0 else "NZEC",
         "energy_modulation": "BEC" if bounded else "NBEC",
-        "torque_density": "not computable (the configuration has no mass)",
+        "torque_density": f"{td['value']:.1f} Nm/kg ({td['low']:.1f} - {td['high']:.1f})",
         "modulation_speed": f"{speed:.0f} Nm/rad/s average, {rate:.0f} peak",
     }
     return {
@@ -366,6 +461,26 @@ def datasheet(
         "max_output_speed": cfg.max_output_speed,
         "fig14_soft_max_motor2_current": f14_i,
         "table_i": row,
+        "mass": td["mass"],
+        "mass_low": td["mass_low"],
+        "mass_high": td["mass_high"],
+        "torque_density": td["value"],
+        "torque_density_low": td["low"],
+        "torque_density_high": td["high"],
+        "spring_torque": td["spring_torque"],
+        "spring_torque_density": td["spring_value"],
+        "mass_parts": [
+            {
+                "name": p.name,
+                "group": p.group,
+                "count": p.count,
+                "unit_mass": p.unit_mass,
+                "low": p.low,
+                "high": p.high,
+                "source": p.source,
+            }
+            for p in parts
+        ],
         "config_toml": cfg.to_toml_string(),
     }
 
@@ -380,10 +495,34 @@ _NOTES = {
     "holding needs no torque (the small measured copper loss is the roller loop hunting one encoder count)",
     "energy_modulation": "BEC: motor-2 current bounded below its peak while modulating at a deflection (Fig. 14 soft and "
     "every at-deflection step below)",
-    "torque_density": "needs the actuator mass, which the model does not hold",
+    "torque_density": None,  # computed from the sheet: _torque_density_note
     "modulation_speed": "average = range / (softest -> stiffest time) of a step with motor 2 at its rated speed; the "
     "paper does not say how it measures its 3000",
 }
+
+
+_TABLE_I_CAPTION = (
+    "The paper's Table I as printed (prepared from the cited papers' experimental results; bracketed numbers are "
+    "the paper's references), with the model's row below it. [a] vsaUT-II's motion range is limited, mvsaUT's is "
+    "not; [b] infinite-range stiffness modulation with leaf springs; [c] Maccepa's motion range can be increased. "
+    "ZEC / NZEC: zero / non-zero energy holding a stiffness at equilibrium; BEC / NBEC: bounded / unbounded energy "
+    "in infinite-range modulation; NA: no infinite-range modulation."
+)
+
+
+def _torque_density_note(sheet: dict) -> str:
+    paper_mass = sheet["peak_output_torque"] / PAPER["torque_density"][0]
+    return (
+        f"peak output torque {sheet['peak_output_torque']:.1f} Nm (motor 1 + gear) over the mass model's "
+        f"{sheet['mass']:.2f} kg ({sheet['mass_low']:.2f} - {sheet['mass_high']:.2f} kg: catalogue motors and harmonic "
+        f"drive, structure from geometry, table below); the paper's 35.72 Nm/kg implies {paper_mass:.2f} kg. The springs "
+        f"alone carry {sheet['spring_torque']:.1f} Nm (stiffest setting at its safe deflection): "
+        f"{sheet['spring_torque_density']:.1f} Nm/kg"
+    )
+
+
+def _note(sheet: dict, key: str) -> str:
+    return _torque_density_note(sheet) if key == "torque_density" else _NOTES[key]
 
 
 def _fmt_time(v: float) -> str:
@@ -397,7 +536,7 @@ def tables(sheet: dict) -> list[Table]:
     t1 = Table(
         "Table I row: paper vs model",
         ["Table I column", "paper (Table I)", "ours", "note"],
-        [[k.replace("_", " "), PAPER_TABLE_I[k], row[k], _NOTES[k]] for k in PAPER_TABLE_I],
+        [[k.replace("_", " "), PAPER_TABLE_I[k], row[k], _note(sheet, k)] for k in PAPER_TABLE_I],
     )
     soft, stiff = sheet["stiffness_range"]
     per = sheet["per_stiffness"]
@@ -545,7 +684,59 @@ def tables(sheet: dict) -> list[Table]:
         "at the stiff end: the gear loop yields by tau / Kp) and the softening move recovers part of it. The rollers stay "
         f"{1e3 * ROLLER_MARGIN:.1f} mm inside their travel, so the end settings are a little inside 21 / 985 Nm/rad.",
     )
-    return [t1, t2, t3, t4]
+    t5 = Table(
+        "Table I: the paper's actuators beside the model",
+        [
+            "actuator",
+            "deflection range [deg]",
+            "motion range [deg]",
+            "stiffness range [Nm/rad]",
+            "energy, fixed stiffness at equilibrium",
+            "energy, infinite-range modulation",
+            "torque density [Nm/kg]",
+            "stiffness modulation speed [Nm/rad/s]",
+        ],
+        [
+            [
+                " ".join(filter(None, [a["actuator"], a["reference"] if a["reference"] != "this paper" else "(paper)"])),
+                *(a[k] for k in _T1),
+            ]
+            for a in PAPER_TABLE_I_ACTUATORS
+        ]
+        + [["VSSEA (this model)", *(row[k] for k in _T1)]],
+        _TABLE_I_CAPTION,
+    )
+    parts = sheet["mass_parts"]
+    t6 = Table(
+        "Mass model (torque density)",
+        ["part", "count", "mass each [g]", "total [g]", "range [g]", "source"],
+        [
+            [
+                p["name"],
+                str(p["count"]),
+                f"{1e3 * p['unit_mass']:.1f}",
+                f"{1e3 * p['count'] * p['unit_mass']:.1f}",
+                f"{1e3 * p['count'] * p['low']:.0f} - {1e3 * p['count'] * p['high']:.0f}",
+                p["source"],
+            ]
+            for p in parts
+        ]
+        + [
+            [
+                "total",
+                "",
+                "",
+                f"{1e3 * sheet['mass']:.0f}",
+                f"{1e3 * sheet['mass_low']:.0f} - {1e3 * sheet['mass_high']:.0f}",
+                f"torque density {sheet['torque_density']:.1f} Nm/kg ({sheet['torque_density_low']:.1f} - "
+                f"{sheet['torque_density_high']:.1f}); paper 35.72 (Table I)",
+            ]
+        ],
+        "Catalogue masses with their source tags ([C] maker's document, [T] third party quoting the maker, [M] from "
+        "memory, [E] estimated, method stated); the structure's dimensions are design assumptions (docs/prototype.md, "
+        '"Masses"). The motor drivers and cables are not counted.',
+    )
+    return [t1, t2, t3, t4, t5, t6]
 
 
 def to_markdown(sheet: dict) -> str:
@@ -600,10 +791,26 @@ def write(sheet: dict, out: str | os.PathLike, *, plots: bool = True, map=None) 
     paths.append(_write_csv(os.path.join(out, "datasheet_stiffness_deflection.csv"), {**base, "stiffness": "Nm/rad"}, fam_rows))
     paths.append(_write_csv(os.path.join(out, "datasheet_per_stiffness.csv"), PER_STIFFNESS_UNITS, sheet["per_stiffness"]))
     paths.append(_write_csv(os.path.join(out, "datasheet_stiffness_change.csv"), STEP_UNITS, sheet["stiffness_steps"]))
+    ours = {
+        "actuator": "VSSEA",
+        "reference": "this model",
+        **sheet["table_i"],
+        "deflection_range_deg": math.degrees(sheet["deflection_limit"]),
+        "stiffness_min": sheet["stiffness_range"][0],
+        "stiffness_max": sheet["stiffness_range"][1],
+        "torque_density_value": sheet["torque_density"],
+        "modulation_speed_value": sheet["modulation_speed_average"],
+    }
+    t1_rows = [{**a, "reference": f"{a['reference']} (paper's Table I)"} for a in PAPER_TABLE_I_ACTUATORS] + [ours]
+    paths.append(_write_csv(os.path.join(out, "datasheet_table_i.csv"), TABLE_I_UNITS, t1_rows))
+    mass_units = {"name": "", "group": "", "count": "", "unit_mass": "kg", "low": "kg", "high": "kg", "source": ""}
+    paths.append(_write_csv(os.path.join(out, "datasheet_mass.csv"), mass_units, sheet["mass_parts"]))
     meta = {
         "format": "vssea-datasheet",
-        "units": {**UNITS, "per_stiffness": PER_STIFFNESS_UNITS, "stiffness_steps": STEP_UNITS},
+        "units": {**UNITS, "per_stiffness": PER_STIFFNESS_UNITS, "stiffness_steps": STEP_UNITS, "mass_parts": M.PART_UNITS},
         "paper_table_i": PAPER_TABLE_I,
+        "paper_table_i_actuators": PAPER_TABLE_I_ACTUATORS,
+        "table_i_units": TABLE_I_UNITS,
         "paper": {k: {"value": v, "unit": u, "source": s} for k, (v, u, s) in PAPER.items()},
         **{k: _plain(v) for k, v in sheet.items() if k != "families"},
     }
