@@ -7,11 +7,12 @@
 //!   positive `q`; it acts on the link as `-tau_s` and on the gear as `+tau_s`.
 //! - Kinematics: a roller at radius `r` turned by `q` moves `Y = r sin q` across its leaf (the
 //!   radial part `r (1 - cos q)` slides along the roller's axis and does no work). By virtual
-//!   work `tau dq = n F_Y dY`, so `tau = n F_Y r cos q` (settles MODEL_NOTES point 3).
+//!   work `tau dq = n F_Y dY`, so `tau = n F_Y r cos q` (`docs/mechanics.md` section 3: the exact
+//!   kinematics, not the paper's `delta cos q_l`).
 //! - Axial force: the frictionless contact force is normal to the bent leaf, so each roller is
 //!   pushed toward the free end by `F_n sin(phi_c)`; the ball screw turns the total axial force
 //!   `F_ax` into `eta F_ax` on motor 2 (virtual work, `F dx_r = tau dq_m2`), not `r F_ax` as Eq. 10
-//!   writes (MODEL_NOTES point 4). `motor2_torque` is the torque motor 2 must apply to hold the
+//!   writes (`docs/mechanics.md` section 4). `motor2_torque` is the torque motor 2 must apply to hold the
 //!   rollers, `-eta F_ax`: the `tau_s^dis` of Eq. 1.
 
 use crate::config::ActuatorConfig;
@@ -334,7 +335,8 @@ impl Vsam {
     }
 
     /// Motor-2 hold torque of the small deflection model, `-eta * sdm_axial_force`, Nm
-    /// (Eq. 11 with the ball-screw relation of MODEL_NOTES point 4 in place of the lever `r`).
+    /// (Eq. 11 with the ball-screw relation `tau = eta F` of `docs/mechanics.md` section 4 in place of
+    /// the lever `r`).
     pub fn sdm_motor2_torque(&self, x_r: f64, q: f64) -> f64 {
         -self.eta * self.sdm_axial_force(x_r, q)
     }
