@@ -15,7 +15,7 @@
 //! field (`scenario.reference`, `pid.kp`, `wall.stiffness`, ...).
 //!
 //! ```
-//! # use vssea_core::{spec::ScenarioSpec, ActuatorConfig};
+//! # use vssea_core::{sim::spec::ScenarioSpec, ActuatorConfig};
 //! let text = r#"{"mode": "gear_position", "duration": 4.5, "spring": "sdm",
 //!                "reference": {"kind": "constant", "value": 1.5707963267948966},
 //!                "load": {"kind": "step", "time": 2.0, "after": 5.0}}"#;
