@@ -384,10 +384,14 @@ impl LeafSolver {
             let step = solve3(jac.0, [-r[0], -r[1], -r[2]]);
             // In the unknowns' own units (the Jacobian's columns are scaled by f0, f0, l0).
             let mut d = [step[0] * f0, step[1] * f0, step[2] * l0];
-            // Quadratic convergence (the Jacobian is exact): after a step below 1e-7 the error
-            // is ~1e-14 of the scales, so that step is taken whole and its shot is the answer
-            // once its residual confirms it.
-            let small = step[0].abs().max(step[1].abs()).max(step[2].abs()) <= 1e-7;
+            // Quadratic convergence (the Jacobian is exact): after a step below 1e-7 of the
+            // unknowns the error is ~1e-14 of them, so that step is taken whole and its shot is
+            // the answer once its residual confirms it. Relative to the lateral force (not the
+            // force scale), so that tiny loads keep their digits; the axial force relative to
+            // the lateral one (it vanishes faster, as y^2).
+            let small = step[0].abs() <= 1e-7 * p[0].abs() / f0
+                && step[1].abs() <= 1e-7 * (p[0].abs() + p[1].abs()) / f0
+                && step[2].abs() <= 1e-7 * p[2] / l0;
             if !(d[0].is_finite() && d[1].is_finite() && d[2].is_finite()) {
                 break;
             }
@@ -753,9 +757,12 @@ mod tests {
             let c0 = solver.contact(x, 0.0, None).unwrap();
             assert!((c0.dlateral[1] * cx - 1.0).abs() < 1e-12, "{x}");
             assert_eq!((c0.lateral, c0.axial, c0.energy), (0.0, 0.0, 0.0));
-            let y = 1e-7 * x;
-            let c = solver.contact(x, y, None).unwrap();
-            assert!((c.lateral * cx / y - 1.0).abs() < 1e-9, "{x}");
+            // Tiny offsets keep their digits (the convergence test is relative to the force):
+            // F = y / C (1 + O((y / x)^2)).
+            for y in [1e-12 * x, 1e-7 * x] {
+                let c = solver.contact(x, y, None).unwrap();
+                assert!((c.lateral * cx / y - 1.0).abs() < 1e-12, "{x} {y}");
+            }
         }
     }
 
