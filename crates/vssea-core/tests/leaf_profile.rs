@@ -313,3 +313,55 @@ fn the_stiffness_loop_reaches_the_profile_stiffness() {
     let e = run(&cfg, None, &sc).unwrap_err();
     assert!(format!("{e}").contains("uniform leaves"), "{e}");
 }
+
+/// The loop's side of a profiled leaf: the stiffness loop's roller reference from the inverse
+/// table allocates nothing, and a simulated run (controller, plant on the tapered map) neither.
+#[test]
+fn the_loop_with_a_profiled_leaf_allocates_nothing() {
+    use vssea_core::control::profile::{Profile, Sample};
+    use vssea_core::control::{ActuatorController, ControllerConfig, Mode};
+    use vssea_core::plant::dynamics::SpringModel;
+    use vssea_core::sim::{run_into, Scenario, CHANNELS};
+    let cfg = tapered();
+    let ctl = ActuatorController::new(
+        &cfg,
+        &ControllerConfig::paper(&cfg, Mode::GearPosition),
+        1e-3,
+    )
+    .unwrap();
+    let (sum, n) = watched(|| {
+        (0..1000)
+            .map(|k| {
+                let x = ctl.roller_for_stiffness(Sample {
+                    value: 21.0 + k as f64,
+                    rate: 10.0,
+                });
+                x.value + x.rate
+            })
+            .sum::<f64>()
+    });
+    assert!(sum.is_finite());
+    assert_eq!(n, 0, "the stiffness loop allocated {n} times");
+    let map = TorqueMap::build(
+        &cfg,
+        BuildOptions {
+            nx: 16,
+            nq: 16,
+            q_max: None,
+        },
+    )
+    .unwrap();
+    let mut sc = Scenario::new(&cfg, Mode::GearPosition, 0.2);
+    sc.plant.spring = SpringModel::Map;
+    sc.stiffness = Profile::Ramp {
+        start: 0.0,
+        end: 0.2,
+        from: 50.0,
+        to: 500.0,
+    };
+    let mut buf = vec![0.0; CHANNELS.len() * sc.ticks()];
+    let view = map.view();
+    let (res, n) = watched(|| run_into(&cfg, Some(view), &sc, &mut buf).map(|s| s.ticks));
+    assert_eq!(res.unwrap(), sc.ticks());
+    assert_eq!(n, 0, "the simulated loop allocated {n} times");
+}
