@@ -32,7 +32,7 @@ import numpy as np
 
 from . import _core
 from ._core import ScenarioError
-from .mechanics import TorqueMap
+from .mechanics import TorqueMap, Vsam
 
 __all__ = [
     "CHANNELS",
@@ -422,7 +422,8 @@ def _experiment_kwargs(sim: Simulator, name: str, mode=None, variant=None, param
 
 
 def _deflection_for_torque(sim: Simulator, k: float, tau: float) -> float:
-    """Deflection (rad) at which the map's spring torque is ``tau`` (Nm) at stiffness ``k`` (Nm/rad)."""
+    """Deflection (rad) at which the map's spring torque is ``tau`` (Nm) at stiffness ``k`` (Nm/rad),
+    with the rollers where the stiffness loop puts them (the core's inverse, profile-aware)."""
     return _core.deflection_for_torque(sim.config, sim.map._raw, k, tau)
 
 

@@ -5,6 +5,7 @@
 //! is the documented default; `docs/prototype.md` gives the source or derivation of each value.
 
 use crate::error::ConfigError;
+use crate::mechanism::profile::LeafProfile;
 
 /// The leaf springs of the VSAM (all identical, radially distributed, clamped at one end).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -23,6 +24,15 @@ pub struct LeafSprings {
     pub youngs_modulus: f64,
     /// Yield strength (0.2 % proof stress), Pa.
     pub yield_strength: f64,
+    /// Shape along the length (`[leaf.profile]` in TOML; `docs/mechanics.md` section 7).
+    /// Uniform by default: an absent section means the uniform leaf described by the fields
+    /// above (so every file written before profiles existed reads unchanged), and a uniform
+    /// profile is not written (so its TOML, and every map header, is as before).
+    #[cfg_attr(
+        feature = "serde",
+        serde(default, skip_serializing_if = "LeafProfile::is_uniform")
+    )]
+    pub profile: LeafProfile,
 }
 
 /// Geometry and passive behaviour of the variable stiffness mechanism.
@@ -259,12 +269,13 @@ impl ActuatorConfig {
     pub const fn paper_prototype() -> Self {
         ActuatorConfig {
             leaf: LeafSprings {
-                count: 8,               // paper Sec. II.B: eight leaf springs
-                length: 0.100,          // prototype.md "leaves": roller stays on at +-25 deg
-                width: 0.009,           // prototype.md "leaves"
-                thickness: 0.0015,      // prototype.md "leaves": stress below yield at +-25 deg
-                youngs_modulus: 205e9,  // prototype.md "material": 51CrV4 spring steel, EN 10083-3
+                count: 8,                      // paper Sec. II.B: eight leaf springs
+                length: 0.100,                 // prototype.md "leaves": roller stays on at +-25 deg
+                width: 0.009,                  // prototype.md "leaves"
+                thickness: 0.0015, // prototype.md "leaves": stress below yield at +-25 deg
+                youngs_modulus: 205e9, // prototype.md "material": 51CrV4 spring steel, EN 10083-3
                 yield_strength: 1.20e9, // prototype.md "material": 51CrV4 spring temper
+                profile: LeafProfile::Uniform, // the paper's model (Eqs. 5-9) is of uniform leaves
             },
             vsam: Vsam {
                 lever_radius: 0.035, // prototype.md "leaves": fits the EC90 frame
@@ -400,6 +411,9 @@ impl ActuatorConfig {
                     m.current_peak,
                 ));
             }
+        }
+        if let Err(e) = self.leaf.profile.validate(&self.leaf) {
+            f(e);
         }
     }
 
@@ -549,6 +563,8 @@ const SECTIONS: [&str; 9] = [
 impl ActuatorConfig {
     /// Parse and validate a TOML document. Every field is required and unknown fields are
     /// rejected: no value is ever silently defaulted (write a full file with `to_toml_string`).
+    /// The one optional table is `[leaf.profile]`: absent, the leaf is the uniform one its
+    /// fields describe (what every file written before profiles existed means).
     /// Every problem is reported at once, each with its key, line and column: syntax errors,
     /// unknown tables and keys, missing keys, values of the wrong type or out of range, and
     /// cross-field constraints.
@@ -572,6 +588,7 @@ impl ActuatorConfig {
             TomlIssue::at(text, offset, Some(key.into()), message)
         };
         let doc = doc.get_ref();
+        let mut profile_at = None;
         // Unknown or malformed tables and keys.
         for (k, v) in doc.iter() {
             let name: &str = k.get_ref();
@@ -599,6 +616,10 @@ impl ActuatorConfig {
             };
             for (k2, _) in t.iter() {
                 let full = format!("{section}.{}", k2.get_ref());
+                if full == "leaf.profile" {
+                    profile_at = Some(k2.span().start);
+                    continue; // a table of its own, read below
+                }
                 if !FIELDS.iter().any(|f| f.name == full) {
                     let known: std::vec::Vec<&str> = FIELDS
                         .iter()
@@ -678,13 +699,40 @@ impl ActuatorConfig {
                 issues.push(issue(at, f.name, format!("{e}")));
             }
         }
+        // The leaf's profile ([leaf.profile], optional: absent is the uniform leaf the fields
+        // describe). Its own deserializer checks its kind, keys and list lengths.
+        if let Some(at) = profile_at {
+            #[derive(serde::Deserialize)]
+            struct Doc {
+                leaf: Leaf,
+            }
+            #[derive(serde::Deserialize)]
+            struct Leaf {
+                profile: LeafProfile,
+            }
+            match toml::from_str::<Doc>(text) {
+                Ok(d) => cfg.leaf.profile = d.leaf.profile,
+                Err(e) => {
+                    let mut i = TomlIssue::from_toml(text, &e);
+                    if i.key.is_none() {
+                        i = TomlIssue::at(text, at, Some("leaf.profile".into()), i.message);
+                    }
+                    issues.push(i);
+                }
+            }
+        }
         if issues.is_empty() {
             cfg.for_each_error(|e| {
                 let field = match e {
                     ConfigError::OutOfRange { field, .. }
                     | ConfigError::Inconsistent { field, .. } => field,
                 };
-                let at = spans.iter().find(|(n, _)| *n == field).map_or(0, |s| s.1);
+                let at = spans
+                    .iter()
+                    .find(|(n, _)| *n == field)
+                    .map(|s| s.1)
+                    .or(profile_at.filter(|_| field.starts_with("leaf.profile")))
+                    .unwrap_or(0);
                 issues.push(issue(at, field, format!("{e}")));
             });
         }

@@ -194,6 +194,16 @@ fn bad_crc() {
             for bit in 0..8 {
                 let mut b = good.clone();
                 b[i] ^= 1 << bit;
+                if i == 3 && bit == 7 {
+                    // The type's top bit says a MAC follows: the frame is then too short for
+                    // one, refused before its CRC is read.
+                    assert!(
+                        matches!(decode(&b), Err(FrameError::Truncated { got, needed }) if needed == got + 16),
+                        "byte {i} bit {bit}: {:?}",
+                        decode(&b)
+                    );
+                    continue;
+                }
                 assert!(
                     matches!(decode(&b), Err(FrameError::BadCrc { .. })),
                     "byte {i} bit {bit}: {:?}",
