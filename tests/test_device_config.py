@@ -78,7 +78,9 @@ def test_unknown_fields_and_bad_values_are_named(tmp_path):
         D.DeviceConfig.from_toml(tmp_path / "nope.toml")
     # Assigning a section checks it like the file does.
     dc = _full(tmp_path)
-    with pytest.raises(D.DeviceConfigError, match="limits.max_speed: unknown field; allowed: max_consecutive_overruns, max_current"):
+    with pytest.raises(
+        D.DeviceConfigError, match="limits.max_speed: unknown field; allowed: max_consecutive_overruns, max_current"
+    ):
         dc.limits = dict(D.default_limits(), max_speed=1.0)
     with pytest.raises(D.DeviceConfigError, match="limits.max_deflection = -1"):
         dc.limits = dict(D.default_limits(), max_deflection=-1.0)

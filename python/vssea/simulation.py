@@ -32,7 +32,7 @@ import numpy as np
 
 from . import _core
 from ._core import ScenarioError
-from .mechanics import TorqueMap, Vsam
+from .mechanics import TorqueMap
 
 __all__ = [
     "CHANNELS",
