@@ -140,6 +140,8 @@ def golden_scenario(config, with_map: bool) -> vssea.SimResult:
         reference=profiles.one_minus_cos(0.3, 1.0, offset=0.0, start=0.05),
         stiffness=profiles.ramp(0.0, 0.4, 985.0, 400.0),
         load=profiles.sine(2.0, 3.0, offset=1.0, phase=0.5, start=0.1),
+        motor1_disturbance=profiles.step(0.2, 0.02),
+        motor2_disturbance=profiles.sine(0.01, 5.0),
         sensors={"angle_noise": 0.4, "current_noise": 0.02},
         seed=42,
     )
@@ -313,10 +315,28 @@ def test_energy_channels_mean_what_they_say(config, sdm):
         stiffness=profiles.sine(50.0, 0.5, offset=250.0),
     )
     dt = 1e-3
+    ideal = sdm.run(
+        "gear_position",
+        2.0,
+        reference=profiles.sine(0.3, 1.0),
+        load=profiles.sine(2.0, 2.0),
+        stiffness=profiles.sine(50.0, 0.5, offset=250.0),
+        plant={"motor_model": "current_source"},
+    )
     for m, i in (("m1", "i_m1"), ("m2", "i_m2")):
-        # Electrical = mechanical + copper loss R i^2 dt, accumulated over the ticks before row k.
-        loss = np.concatenate([[0.0], np.cumsum(config[f"motor{m[1]}.resistance"] * r[i][:-1] ** 2 * dt)])
-        np.testing.assert_allclose(r[f"{m}_elec_energy"] - r[f"{m}_mech_energy"], loss, rtol=1e-9, atol=1e-12)
+        # Electrical = back-EMF work + copper loss: the back-EMF constant over the torque constant
+        # times the mechanical work, plus R i^2 accumulated over the ticks before row k. With the
+        # ideal driver the current is constant over a tick, so the copper loss is R i^2 dt exactly.
+        res, ke_kt = config[f"motor{m[1]}.resistance"], 1 / (config[f"motor{m[1]}.speed_constant"] * config[f"motor{m[1]}.torque_constant"])
+        copper = ideal[f"{m}_elec_energy"] - ke_kt * ideal[f"{m}_mech_energy"]
+        loss = np.concatenate([[0.0], np.cumsum(res * ideal[i][:-1] ** 2 * dt)])
+        np.testing.assert_allclose(copper, loss, rtol=1e-9, atol=1e-12)
+        # With the current loop the current varies over a tick: its copper loss is at least that
+        # of its mean (Cauchy-Schwarz), and close to it.
+        copper = np.diff(r[f"{m}_elec_energy"] - ke_kt * r[f"{m}_mech_energy"])
+        floor = res * r[i][:-1] ** 2 * dt
+        assert np.all(copper >= floor * (1 - 1e-9) - 1e-15)
+        assert copper.sum() < 1.2 * floor.sum()
     assert np.ptp(r["m2_mech_energy"]) > 0 and np.all(r["spring_energy"] >= 0)
     lin = vssea.Simulator(config, spring={"linear": k}).run("torque", 0.5, reference=profiles.step(0.1, 5.0), motor2_mode="off")
     np.testing.assert_allclose(lin["spring_energy"], 0.5 * k * lin["deflection"] ** 2, rtol=1e-12, atol=1e-15)
@@ -349,7 +369,8 @@ def test_fig9_gear_pid_holds_and_the_link_deflects_by_load_over_stiffness(sim, n
 def test_fig11_stiff_follows_1_hz_without_the_torque_limit(sim):
     limited = sim.experiment("fig11_stiff_fast")
     assert "control_saturated" in limited.faults
-    free = sim.experiment("fig11_stiff_fast", output_limit=math.inf, plant={"current_limit": "none"})
+    # Without the drivers' limits: no current limit, and an ideal current source (no supply voltage).
+    free = sim.experiment("fig11_stiff_fast", output_limit=math.inf, plant={"current_limit": "none", "motor_model": "current_source"})
     assert free.spec["output_limit"] == "inf"
     err = np.max(np.abs(free.window("error", 1.0, 2.5)))
     assert err < 0.03 * 2 * math.pi < np.max(np.abs(limited.window("error", 1.0, 2.5)))

@@ -266,6 +266,8 @@ class Simulator:
         reference=None,
         stiffness=None,
         load=None,
+        motor1_disturbance=None,
+        motor2_disturbance=None,
         wall: Mapping | None = None,
         gains=None,
         seed: int | None = None,
@@ -285,6 +287,8 @@ class Simulator:
             "reference": _profile(reference, "reference"),
             "stiffness": _profile(stiffness, "stiffness"),
             "load": _profile(load, "load"),
+            "motor1_disturbance": _profile(motor1_disturbance, "motor1_disturbance"),
+            "motor2_disturbance": _profile(motor2_disturbance, "motor2_disturbance"),
             "wall": wall,
             "gains": _gains(gains, "gains"),
             "spring": _spring(self.spring if spring is None else spring),
@@ -304,6 +308,8 @@ class Simulator:
         reference=None,
         stiffness=None,
         load=None,
+        motor1_disturbance=None,
+        motor2_disturbance=None,
         wall: Mapping | None = None,
         gains=None,
         seed: int | None = None,
@@ -315,6 +321,8 @@ class Simulator:
 
         - ``reference``, ``stiffness``, ``load``: a number (constant), a :class:`profiles` dict,
           or a 1-D array of one value per tick. Defaults: 0, the stiffest setting, no load.
+        - ``motor1_disturbance``, ``motor2_disturbance``: Eq. 1's ``tau_m1^dis`` and ``tau_m2^dis``
+          (Nm at the motor shafts; they enter Eq. 1 as ``-tau^dis``), given like ``load``; default 0.
         - ``wall``: ``{"angle": rad, "stiffness": Nm/rad, "damping": Nm s/rad, "side": "above"|"below"}``.
         - ``gains``: ``{"kp", "ki", "kd"}`` or a triple (default: the paper's for the mode).
         - ``seed``: seed of the sensor noise; ``sensors``: ``velocity_cutoff`` (Hz),
@@ -325,7 +333,9 @@ class Simulator:
           (``"on_error"``, ``"on_measurement"``), ``motor2_mode`` (``"stiffness"``, ``"roller"``,
           ``"off"``), ``motor2_gains``, ``motor2_output_limit``, ``motor2_integral_limit``,
           ``motor2_derivative``, ``initial`` (``{"gear": rad, "link": rad, "roller": m}``) and
-          ``plant`` (``friction_speed``, ``deflection_stop_stiffness``, ``deflection_stop_damping``,
+          ``plant`` (``friction_speed`` (rad/s at the motor shafts), ``link_friction_speed`` (rad/s),
+          ``motor_model`` (``"electrical"``, the default, or ``"current_source"``),
+          ``deflection_stop_stiffness``, ``deflection_stop_damping``,
           ``roller_stop_stiffness``, ``roller_stop_damping``, ``current_limit`` (``"none"``,
           ``"peak"``, ``"peak_then_continuous"``), ``thermal_time_constant``, ``speed_limit``).
 
@@ -339,6 +349,8 @@ class Simulator:
                 reference=reference,
                 stiffness=stiffness,
                 load=load,
+                motor1_disturbance=motor1_disturbance,
+                motor2_disturbance=motor2_disturbance,
                 wall=wall,
                 gains=gains,
                 seed=seed,

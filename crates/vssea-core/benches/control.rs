@@ -18,7 +18,7 @@ use vssea_core::ActuatorConfig;
 
 const DT: f64 = 1e-3;
 
-fn setup(map: &TorqueMap) -> (SimulatedHardware<'_>, ActuatorController) {
+fn setup(map: &TorqueMap) -> (SimulatedHardware<'_>, ActuatorController<'_>) {
     let cfg = ActuatorConfig::paper_prototype();
     let mut plant = Plant::new(
         &cfg,

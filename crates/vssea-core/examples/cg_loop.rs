@@ -63,14 +63,18 @@ fn main() {
         println!("{:?}", s.final_state.q_l);
         return;
     }
-    // `linear`: a linear spring instead of the map (isolates the map's share).
-    let opts = if mode == "linear" {
-        PlantOptions {
+    // `linear`: a linear spring instead of the map (isolates the map's share); `ideal`: the
+    // ideal current-source drivers (isolates the electrical model's share).
+    let opts = match mode.as_str() {
+        "linear" => PlantOptions {
             spring: vssea_core::plant::dynamics::SpringModel::Linear { stiffness: 120.0 },
             ..PlantOptions::default()
-        }
-    } else {
-        PlantOptions::default()
+        },
+        "ideal" => PlantOptions {
+            motor_model: vssea_core::plant::dynamics::MotorModel::CurrentSource,
+            ..PlantOptions::default()
+        },
+        _ => PlantOptions::default(),
     };
     let mut plant = Plant::new(&cfg, Some(map.view()), &opts, None, DT, 10).unwrap();
     plant.set_state(State::at_rest(&cfg, 0.0, 0.0, 0.05));

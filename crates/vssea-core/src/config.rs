@@ -86,6 +86,16 @@ pub struct Motor {
     pub current_peak: f64,
     /// Maximum motor speed, rad/s.
     pub max_speed: f64,
+    /// Speed constant `k_n` of the winding, rad/(V s) (catalogues give rpm/V): the back-EMF is
+    /// `w / k_n`, V.
+    pub speed_constant: f64,
+    /// Supply voltage `+V_CC` of the driver, V.
+    pub supply_voltage: f64,
+    /// Largest output voltage of the driver as a fraction of its supply, 0..1 (ESCON 50/5:
+    /// 0.98): the terminal voltage is at most `output_voltage_ratio * supply_voltage`.
+    pub output_voltage_ratio: f64,
+    /// Bandwidth of the driver's current loop, modelled as a first-order lag, Hz.
+    pub current_bandwidth: f64,
 }
 
 /// The gearbox of motor 1 (a harmonic drive in the paper).
@@ -99,8 +109,13 @@ pub struct Gear {
     pub inertia: f64,
     /// Gearbox viscous friction `b_g`, referred to the output, Nm s/rad.
     pub viscous: f64,
-    /// Efficiency, 0..1 (used for the peak output torque figure).
+    /// Efficiency when motor 1 drives the output, 0..1: the dynamics lose `1/efficiency - 1`
+    /// of the transmitted torque as friction (`docs/dynamics.md`), and it enters the peak
+    /// output torque figure.
     pub efficiency: f64,
+    /// Efficiency when the output back-drives motor 1, 0..1 (0: self-locking): the dynamics
+    /// lose `1 - backdrive_efficiency` of the transmitted torque.
+    pub backdrive_efficiency: f64,
 }
 
 /// The output link.
@@ -231,10 +246,15 @@ fields! {
     motor1.current_continuous: "A", 1e-3, 1e4, f64;
     motor1.current_peak: "A", 1e-3, 1e4, f64;
     motor1.max_speed: "rad/s", 1e-2, 1e5, f64;
+    motor1.speed_constant: "rad/(V s)", 1e-3, 1e5, f64;
+    motor1.supply_voltage: "V", 0.1, 1e4, f64;
+    motor1.output_voltage_ratio: "1", 0.01, 1.0, f64;
+    motor1.current_bandwidth: "Hz", 1.0, 1e6, f64;
     gear.ratio: "1", 1.0, 1e5, f64;
     gear.inertia: "kg m^2", 0.0, 1e4, f64;
     gear.viscous: "N m s/rad", 0.0, 1e5, f64;
     gear.efficiency: "1", 0.01, 1.0, f64;
+    gear.backdrive_efficiency: "1", 0.0, 1.0, f64;
     link.inertia: "kg m^2", 1e-7, 1e4, f64;
     link.viscous: "N m s/rad", 0.0, 1e5, f64;
     link.coulomb: "N m", 0.0, 1e5, f64;
@@ -246,6 +266,10 @@ fields! {
     motor2.current_continuous: "A", 1e-3, 1e4, f64;
     motor2.current_peak: "A", 1e-3, 1e4, f64;
     motor2.max_speed: "rad/s", 1e-2, 1e5, f64;
+    motor2.speed_constant: "rad/(V s)", 1e-3, 1e5, f64;
+    motor2.supply_voltage: "V", 0.1, 1e4, f64;
+    motor2.output_voltage_ratio: "1", 0.01, 1.0, f64;
+    motor2.current_bandwidth: "Hz", 1.0, 1e6, f64;
     encoders.motor1_ppr: "1", 1.0, 1e9, u32;
     encoders.motor2_ppr: "1", 1.0, 1e9, u32;
     encoders.link_ppr: "1", 1.0, 1e9, u32;
@@ -282,20 +306,25 @@ impl ActuatorConfig {
                 backdrive_efficiency: 0.95, // prototype.md "ball screw": back-drivable
             },
             motor1: Motor {
-                inertia: 3.06e-4,               // maxon EC 90 flat 244879: 3060 g cm^2
-                viscous: 1.0e-4,                // prototype.md "friction"
-                coulomb: 0.0,                   // prototype.md "friction"
-                torque_constant: 0.217,         // maxon EC 90 flat 244879 (48 V): 217 mNm/A
-                resistance: 2.30,               // maxon EC 90 flat 244879: 2.30 Ohm
+                inertia: 3.06e-4,                     // maxon EC 90 flat 244879: 3060 g cm^2
+                viscous: 1.295e-4, // EC 90 flat 244879: kt x no-load current 0.130 A / 2080 rpm
+                coulomb: 0.0,      // prototype.md "friction"
+                torque_constant: 0.217, // maxon EC 90 flat 244879 (48 V): 217 mNm/A
+                resistance: 2.30,  // maxon EC 90 flat 244879: 2.30 Ohm
                 current_continuous: 2.12, // EC 90 flat 244879 nominal current, set in the ESCON
-                current_peak: 6.6,        // ESCON limit: N kt I eff = 100 Nm < CSG-20-100's 107 Nm
+                current_peak: 6.6, // ESCON limit: N kt I eff = 100 Nm < CSG-20-100's 107 Nm
                 max_speed: 171.740_398_396_242, // EC 90 flat 244879 nominal 1640 rpm
+                speed_constant: 4.607_669_225_265_03, // EC 90 flat 244879: 44.0 rpm/V
+                supply_voltage: 48.0, // catalogue.md "ESCON": 48 V, the winding's nominal voltage
+                output_voltage_ratio: 0.98, // ESCON 50/5: output voltage max. 0.98 +V_CC
+                current_bandwidth: 2978.0, // catalogue.md "ESCON": 53.6 kHz PI sampling / 18
             },
             gear: Gear {
-                ratio: 100.0,    // paper Sec. II.A: 1:100 harmonic drive
+                ratio: 100.0,                                  // paper Sec. II.A: 1:100 harmonic drive
                 inertia: 0.193,  // CSG-20-100 wave generator 0.193e-4 kg m^2 x N^2
                 viscous: 0.0,    // prototype.md "friction"
                 efficiency: 0.7, // CSD/CSG-20-100 catalogue curve, 60-80 %
+                backdrive_efficiency: 0.571_428_571_428_571_4, // 2 - 1/0.7: the same mesh friction
             },
             link: Link {
                 inertia: 0.03, // prototype.md "link": "a few hundredths of kg m^2" (MODEL_NOTES)
@@ -304,13 +333,17 @@ impl ActuatorConfig {
             },
             motor2: Motor {
                 inertia: 8.35e-5,        // EC 60 flat 625858 rotor 810 g cm^2 + 12 mm screw, 0.15 m
-                viscous: 1.0e-4,         // prototype.md "friction"
+                viscous: 5.79e-5,        // EC 60 flat: kt x no-load current 0.497 A / 4300 rpm
                 coulomb: 0.0,            // prototype.md "friction"
                 torque_constant: 0.0525, // maxon EC 60 flat 625858: 52.5 mNm/A
                 resistance: 0.293,       // maxon EC 60 flat 625858: 0.293 Ohm
                 current_continuous: 5.0, // ESCON 50/5: 5 A continuous
                 current_peak: 15.0,      // ESCON 50/5: 15 A peak (< 20 s)
                 max_speed: 364.424_747_816_416, // EC 60 flat 625858 nominal 3480 rpm
+                speed_constant: 19.058_995_431_778_5, // EC 60 flat 625858: 182 rpm/V
+                supply_voltage: 24.0, // catalogue.md "ESCON": 24 V, the winding's nominal voltage
+                output_voltage_ratio: 0.98, // ESCON 50/5: output voltage max. 0.98 +V_CC
+                current_bandwidth: 2978.0, // catalogue.md "ESCON": 53.6 kHz PI sampling / 18
             },
             encoders: Encoders {
                 motor1_ppr: 1000, // paper Sec. IV: 1000 ppr encoders at the motors
@@ -445,6 +478,31 @@ impl ActuatorConfig {
     }
 }
 
+impl Motor {
+    /// Back-EMF constant `1 / speed_constant`, V s/rad.
+    pub fn back_emf_constant(&self) -> f64 {
+        1.0 / self.speed_constant
+    }
+
+    /// Largest terminal voltage the driver can apply, `output_voltage_ratio * supply_voltage`, V.
+    pub fn max_voltage(&self) -> f64 {
+        self.output_voltage_ratio * self.supply_voltage
+    }
+
+    /// The largest torque (Nm, at the motor shaft) the motor can give in the direction of its
+    /// speed `w` (rad/s, `w >= 0`) with the terminal voltage `voltage` (V) and the current limit
+    /// `current` (A): `kt min(current, (voltage - w / k_n) / R)`, the catalogue's speed-torque
+    /// line below the current limit (0 beyond the no-load speed). `R = 0` gives the current limit.
+    pub fn torque_envelope(&self, w: f64, voltage: f64, current: f64) -> f64 {
+        let i_v = if self.resistance > 0.0 {
+            (voltage - w * self.back_emf_constant()) / self.resistance
+        } else {
+            f64::INFINITY
+        };
+        self.torque_constant * i_v.min(current).max(0.0)
+    }
+}
+
 /// Reading or writing a configuration file.
 #[cfg(feature = "std")]
 #[derive(Debug)]
@@ -543,7 +601,7 @@ mod tests {
     #[test]
     fn every_field_is_reachable_by_name() {
         let c = ActuatorConfig::paper_prototype();
-        assert_eq!(FIELDS.len(), 42);
+        assert_eq!(FIELDS.len(), 51);
         for f in FIELDS {
             let mut d = c;
             let v = f.get(&c);

@@ -120,6 +120,11 @@ impl Faults {
     pub const CONTROL_SATURATED: Faults = Faults(1 << 7);
     /// The link touches the wall of the environment (information, not an error).
     pub const WALL_CONTACT: Faults = Faults(1 << 8);
+    /// Motor 1's driver could not push its current set-point: the back-EMF and the winding's
+    /// resistance used its whole output voltage.
+    pub const VOLTAGE_LIMIT_M1: Faults = Faults(1 << 9);
+    /// Motor 2's driver reached its output voltage.
+    pub const VOLTAGE_LIMIT_M2: Faults = Faults(1 << 10);
 
     /// Whether every fault of `other` is in `self`.
     #[inline]

@@ -18,8 +18,8 @@ use vssea_core::ActuatorConfig;
 mod busy;
 use busy::busy_scenario;
 
-const GOLDEN_LOOP: u64 = 0xc6d5_cbaf_f688_f2a9;
-const GOLDEN_WITH_MAP: u64 = 0x80f5_2a5d_6da5_be01;
+const GOLDEN_LOOP: u64 = 0x5920_05bc_1b33_93ed;
+const GOLDEN_WITH_MAP: u64 = 0x2a8d_3aee_0be7_7ec0;
 
 /// FNV-1a over the little-endian bytes of each value's bit pattern.
 fn fnv1a(data: &[f64]) -> u64 {

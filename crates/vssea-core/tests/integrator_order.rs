@@ -9,9 +9,12 @@ use vssea_core::ActuatorConfig;
 
 fn final_state(substeps: u32) -> [f64; 6] {
     let mut cfg = ActuatorConfig::paper_prototype();
-    // An ideal screw: its friction's regularised sign has a sharp knee near zero speed.
+    // An ideal screw and gear: their losses' regularised sign has a knee near zero speed that
+    // the coarsest step here (0.5 ms) does not resolve.
     cfg.ball_screw.efficiency = 1.0;
     cfg.ball_screw.backdrive_efficiency = 1.0;
+    cfg.gear.efficiency = 1.0;
+    cfg.gear.backdrive_efficiency = 1.0;
     let opts = PlantOptions {
         spring: SpringModel::SmallDeflection,
         ..PlantOptions::default()

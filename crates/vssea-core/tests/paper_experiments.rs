@@ -216,13 +216,19 @@ fn fig10_stability_depends_on_the_relative_damping() {
     assert!(case(SOFT, 2.5) < 2e-3, "soft, 2.5 Nm s/rad: stable");
 }
 
-/// Fig. 11: `K (1 - cos(2 pi f (t - 1)))` tracking with Eq. 13.
-/// - 0.1 Hz, K = 2 pi: stiff follows through 4 pi (unlimited motion range); soft is far worse.
-/// - 1 Hz: soft fails. Stiff with K = pi/2 needs ~270 Nm, above the drivers' 143 Nm: it
-///   saturates and fails too; with the limits lifted it follows while soft still fails, so the
-///   bandwidth claim holds and the failure is the torque limit (see `docs/dynamics.md`).
+/// Fig. 11: `K (1 - cos(2 pi f (t - 1)))` tracking with Eq. 13, with the motors as electrical
+/// machines (the default): motor 1's driver cannot push current beyond the speed at which the
+/// back-EMF uses its 47 V, `V_max k_n / N = 2.17` rad/s at the output.
+/// - 0.1 Hz, K = 2 pi needs 3.95 rad/s: both modes hit the voltage limit and fall behind. At
+///   0.05 Hz (1.97 rad/s) stiff follows through 4 pi (unlimited motion range) and soft is far
+///   worse (its limit cycle).
+/// - 1 Hz, K = pi/2 needs 9.9 rad/s and ~270 Nm: both fail. At K = 0.25 rad (1.57 rad/s, the
+///   paper's ~pi/2 rad/s) stiff follows and soft is several times worse. With the drivers
+///   ideal and unlimited, stiff follows K = pi/2 while soft still fails: the bandwidth claim
+///   holds; the 1 Hz, pi/2 case is beyond the prototype's motor 1 (`docs/dynamics.md`).
 #[test]
 fn fig11_tracking_soft_fails_at_1_hz_stiff_follows() {
+    use vssea_core::plant::dynamics::MotorModel;
     let track = |k: f64, amp: f64, f: f64, unlimited: bool, dur: f64| {
         let mut sc = Scenario::new(&cfg(), Mode::LinkPosition, dur);
         sc.reference = Profile::OneMinusCos {
@@ -235,24 +241,39 @@ fn fig11_tracking_soft_fails_at_1_hz_stiff_follows() {
         sc.stiffness = Profile::Constant(k);
         if unlimited {
             sc.plant.current_limit = CurrentLimit::None;
+            sc.plant.motor_model = MotorModel::CurrentSource;
             sc.controller.pid.output_limit = f64::INFINITY;
             sc.controller.pid.integral_limit = f64::INFINITY;
         }
         let r = sim(&sc);
         (max_abs(&window(&r, Channel::Error, 1.0, dur)), r)
     };
-    let (stiff_slow, r) = track(STIFF, TAU, 0.1, false, 6.0);
-    assert!(stiff_slow < 0.005, "stiff 0.1 Hz error {stiff_slow}");
+    let c = cfg();
+    let w_max = c.motor1.max_voltage() * c.motor1.speed_constant / c.gear.ratio;
+    let (stiff_paper, r) = track(STIFF, TAU, 0.1, false, 6.0);
+    assert!(r.summary.faults.contains(Faults::VOLTAGE_LIMIT_M1));
+    let w_top = max_abs(r.get(Channel::GearSpeed));
+    assert!(
+        w_top <= w_max && w_top > 0.95 * w_max,
+        "the gear runs at the voltage-limited speed: {w_top} of {w_max} rad/s"
+    );
+    assert!(
+        stiff_paper > 1.0,
+        "K = 2 pi at 0.1 Hz is out of reach: {stiff_paper}"
+    );
+
+    let (stiff_slow, r) = track(STIFF, TAU, 0.05, false, 12.0);
+    assert!(stiff_slow < 0.002, "stiff 0.05 Hz error {stiff_slow}");
     let top = r
         .get(Channel::LinkAngle)
         .iter()
         .cloned()
         .fold(0.0, f64::max);
     assert!(top > 4.0 * PI - 0.01, "the link turns through 4 pi: {top}");
-    let (soft_slow, _) = track(SOFT, TAU, 0.1, false, 6.0);
+    let (soft_slow, _) = track(SOFT, TAU, 0.05, false, 12.0);
     assert!(
         soft_slow > 10.0 * stiff_slow,
-        "soft 0.1 Hz error {soft_slow}"
+        "soft 0.05 Hz error {soft_slow}"
     );
 
     let (soft_fast, _) = track(SOFT, FRAC_PI_2, 1.0, false, 2.5);
@@ -262,17 +283,24 @@ fn fig11_tracking_soft_fails_at_1_hz_stiff_follows() {
     );
     let (stiff_fast, r) = track(STIFF, FRAC_PI_2, 1.0, false, 2.5);
     assert!(
-        r.summary.faults.contains(Faults::CONTROL_SATURATED),
-        "stiff 1 Hz saturates"
+        r.summary.faults.contains(Faults::VOLTAGE_LIMIT_M1),
+        "stiff 1 Hz reaches the voltage limit"
     );
     assert!(
         stiff_fast > 0.5 * FRAC_PI_2,
-        "with the 143 Nm limit stiff cannot follow: {stiff_fast}"
+        "with the real motor stiff cannot follow: {stiff_fast}"
+    );
+    let (stiff_small, r) = track(STIFF, 0.25, 1.0, false, 2.5);
+    assert!(r.summary.faults.is_empty(), "{:?}", r.summary.faults);
+    let (soft_small, _) = track(SOFT, 0.25, 1.0, false, 2.5);
+    assert!(
+        stiff_small < 0.02 * 0.5 && soft_small > 3.0 * stiff_small,
+        "1 Hz, K = 0.25: stiff {stiff_small}, soft {soft_small}"
     );
     let (stiff_free, r) = track(STIFF, FRAC_PI_2, 1.0, true, 2.5);
     assert!(
         stiff_free < 0.03 * TAU,
-        "stiff follows 1 Hz without the torque limit: {stiff_free}"
+        "stiff follows 1 Hz without the drive's limits: {stiff_free}"
     );
     let needed = max_abs(&window(&r, Channel::TauM, 1.0, 2.5));
     assert!(

@@ -16,6 +16,9 @@ fn config(b_rel: f64) -> ActuatorConfig {
     c.motor1.viscous = 0.0;
     c.gear.viscous = 0.0;
     c.link.viscous = 0.0;
+    // No gear loss: the analytic solution has none.
+    c.gear.efficiency = 1.0;
+    c.gear.backdrive_efficiency = 1.0;
     c
 }
 

@@ -21,8 +21,9 @@ pub mod profile;
 use crate::config::ActuatorConfig;
 use crate::control::profile::Sample;
 use crate::fault::{check, Faults, SetupError};
+use crate::map::MapView;
 use crate::plant::sensors::Sensors;
-use libm::cbrt;
+use libm::{cbrt, cos};
 
 /// PID gains. Units are those of the loop: for the motor-1 loops (output torque at the gear
 /// output, error in rad) `kp` Nm/rad, `ki` Nm/(rad s), `kd` Nm s/rad.
@@ -238,6 +239,13 @@ pub enum Motor2Mode {
     Stiffness,
     /// The reference is the roller position `x_r` itself (m), clamped like the stiffness.
     Roller,
+    /// Stiffness control at the current deflection: the reference is the local stiffness
+    /// `d tau_s / dq` (Nm/rad) at the measured deflection, turned into a roller position by the
+    /// torque map's inverse in both arguments ([`MapView::roller_for_stiffness_at`], the
+    /// controller's map: [`ActuatorController::with_map`]); without a map, the small deflection
+    /// model's inverse, Eq. 9: `x_r = cbrt(3 n E I r^2 cos(q/2) / k)`. Clamped like the
+    /// stiffness.
+    StiffnessAtDeflection,
 }
 
 /// Everything a controller is set up from.
@@ -323,9 +331,10 @@ pub struct ControlReport {
 }
 
 /// The VSSEA's controller: one motor-1 loop and the stiffness loop. Allocation-free,
-/// `Copy`, usable without `alloc`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ActuatorController {
+/// `Copy`, usable without `alloc`. It borrows the torque map (`'a`) when it has one
+/// ([`ActuatorController::with_map`]).
+#[derive(Clone, Copy, Debug)]
+pub struct ActuatorController<'a> {
     cfg: ControllerConfig,
     pid1: Pid,
     pid2: Pid,
@@ -338,9 +347,13 @@ pub struct ActuatorController {
     x_max: f64,
     /// The last stiffness reference and its roller position (cbrt is the costly part).
     k_cache: (f64, f64),
+    /// The map the stiffness-at-deflection loop inverts, if any.
+    map: Option<MapView<'a>>,
+    /// That loop's last roller target, m (the next inversion's starting point).
+    x_last: f64,
 }
 
-impl ActuatorController {
+impl<'a> ActuatorController<'a> {
     /// Validate and set up for `config` and a control period `dt` (s).
     pub fn new(
         config: &ActuatorConfig,
@@ -363,7 +376,47 @@ impl ActuatorController {
             x_min: c.rollers.min + ROLLER_MARGIN,
             x_max: c.rollers.max - ROLLER_MARGIN,
             k_cache: (f64::NAN, f64::NAN),
+            map: None,
+            x_last: f64::NAN,
         })
+    }
+
+    /// The torque map (of the same configuration) the stiffness-at-deflection loop inverts.
+    pub fn with_map(mut self, map: MapView<'a>) -> Self {
+        self.map = Some(map);
+        self
+    }
+
+    /// The roller position (m) and its rate for a stiffness reference at the deflection `q`
+    /// (rad; Nm/rad, Nm/(rad s)), clamped to the travel less [`ROLLER_MARGIN`]: the map's
+    /// inverse in both arguments, or the small deflection model's (Eq. 9) without a map. The
+    /// rate is the reference's (`k_dot / (dk/dx_r)`); the deflection's own rate is left to the
+    /// loop. `guess`: a nearby roller position (m) to start from.
+    #[inline]
+    pub fn roller_for_stiffness_at(&self, k: Sample, q: f64, guess: Option<f64>) -> Sample {
+        let kk = if k.value > 0.0 {
+            k.value
+        } else {
+            f64::MIN_POSITIVE
+        };
+        let q = if q.is_finite() { q } else { 0.0 };
+        let found = self
+            .map
+            .and_then(|m| m.roller_for_stiffness_at(kk, q, guess));
+        let x = match found {
+            Some((x, dkdx)) => Sample {
+                value: x,
+                rate: if dkdx != 0.0 { k.rate / dkdx } else { 0.0 },
+            },
+            None => {
+                let x = cbrt(self.k_coef * cos(0.5 * q) / kk);
+                Sample {
+                    value: x,
+                    rate: -x * k.rate / (3.0 * kk),
+                }
+            }
+        };
+        self.clamp_roller(x)
     }
 
     /// The configuration.
@@ -496,6 +549,16 @@ impl ActuatorController {
             Motor2Mode::Off => None,
             Motor2Mode::Stiffness => Some(self.roller_cached(r.motor2)),
             Motor2Mode::Roller => Some(self.clamp_roller(r.motor2)),
+            Motor2Mode::StiffnessAtDeflection => {
+                let guess = if self.x_last.is_finite() {
+                    Some(self.x_last)
+                } else {
+                    None
+                };
+                let x = self.roller_for_stiffness_at(r.motor2, s.deflection, guess);
+                self.x_last = x.value;
+                Some(x)
+            }
         };
         let tau_m2 = match x_ref {
             None => 0.0,

@@ -103,14 +103,11 @@ pub struct MapView<'a> {
     /// Ball-screw transmission `eta`, m/rad (turns axial force into motor-2 torque).
     pub eta: f64,
     torque: &'a [Node],
-    axial: &'a [Node],
     energy: &'a [Node],
     safe: &'a [f64],
-    /// Per-cell monomial coefficients (torque `[x^i q^j]`, i, j < 4; axial force j < 5), derived
-    /// from the nodes by [`TorqueMap`]: the fast path of [`MapView::lookup`].
+    /// Per-cell monomial coefficients of the torque and the axial force (see [`Cell2`]),
+    /// derived from the nodes by [`TorqueMap`]: the fast path of [`MapView::lookup`].
     cells: Option<&'a [Cell2]>,
-    hx: f64,
-    hq: f64,
     inv_hx: f64,
     inv_hq: f64,
     /// `nx - 1` (the last node, as a float), `nx - 2` and `nq - 2` (the last cells).
@@ -119,31 +116,22 @@ pub struct MapView<'a> {
     last_q: u32,
 }
 
-/// Coefficients of one cell: one aligned block of 256 bytes. In local coordinates `(tx, tq)`
-/// in [0, 1]^2, with `t_j` and `a_j` the coefficients of `tx^i tq^j` in the torque and in the
-/// axial force, the registers `[t_0, t_2], [t_1, t_3], [a_0, a_2], [a_1, a_3]` (`m = 0..4`) of
-/// power `i` are `regs[m][i]`: the torque's in the first 128 bytes (two cache lines, all that
-/// [`MapView::torque_stiffness`] reads), the axial force's in the other two. Exception: the first q-cell uses the even basis `{tq^2, tq^4}` for the axial force (no `tq`,
-/// `tq^3` terms), and there the slot of `a_3` holds the coefficient of `tx^i tq^4`.
+/// Coefficients of one cell: one aligned block of 384 bytes. In local coordinates `(tx, tq)` in
+/// [0, 1]^2 the cell's energy patch `U` (cubic Hermite in x, quintic Hermite in q, see
+/// [`TorqueMap`]) gives the torque `tau = dU/dq` (cubic in `tx`, quartic in `tq`) and the axial
+/// force `F = -dU/dx` (quadratic in `tx`, quintic in `tq`); `regs[i][k] = [t_ik, a_ik]` holds the
+/// coefficients of `tx^i tq^k` in the torque (`t_i5 = 0`) and in the axial force (`a_3k = 0`),
+/// both in their units (Nm, N): the lookup reduces along x (six two-lane cubics in `tx`) and
+/// then evaluates both q polynomials in the two lanes of one register.
 ///
-/// The layout serves the lookup's evaluation order: first reduce along x (independent cubics in
-/// `tx`, one row per power of `tx`, two q-powers per register), then the q polynomials
-/// `(p_3 tq + p_2) tq^2 + (p_1 tq + p_0)`, whose inner pair `[p_1 tq + p_0, p_3 tq + p_2]` is one
-/// two-lane (SSE2) multiply-add of the registers `[p_1, p_3]` and `[p_0, p_2]`; bit for bit the
-/// scalar formulas. Measured with callgrind on `examples/cg_loop.rs`: pairing the channels
-/// `[torque, axial]` per register instead of separate torque and axial blocks (whose
-/// coefficients the compiler paired with unpack instructions) took a plant lookup from 178 to
-/// 120 instructions and the closed-loop millisecond from 13,199 to 10,992; pairing q-powers
-/// keeps the plant's lookup at two more instructions than that and halves the torque-only
-/// reduction of [`MapView::torque_stiffness`] (whose single torque lane the compiler had
-/// gathered from the channel pairs with two loads and a shuffle per register), which then also
-/// reads half the cache lines.
+/// Both channels being derivatives of one interpolant is what makes the plant conserve energy
+/// with the map spring (`tests/energy.rs`): the work of the torque along q and of the axial
+/// force along x is the change of the tabulated energy, exactly.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(128))]
 pub struct Cell2 {
-    /// `regs[m][i]`: register `m` of `[[t_0, t_2], [t_1, t_3], [a_0, a_2], [a_1, a_3]]` for the
-    /// power `tx^i` (`a_3` is the `tq^4` coefficient of the axial force in the first q-cell).
-    pub regs: [[[f64; 2]; 4]; 4],
+    /// `regs[i][k]`: `[torque, axial force]` coefficients of `tx^i tq^k`.
+    pub regs: [[[f64; 2]; 6]; 4],
 }
 
 /// `2^52`: adding it to a float in `[0, 2^51)` rounds that to an integer held in the low
@@ -164,104 +152,64 @@ fn split(f: f64, last: u32) -> (usize, f64) {
     (i as usize, f - f64::from(i))
 }
 
-/// The x reduction of a cell: the coefficients of `tq^j` at `tx` (`tx2 = tx^2`), in the
-/// registers of [`Cell2`] (`[[t_0, t_2], [t_1, t_3], [a_0, a_2], [a_1, a_3]]`): eight independent
-/// cubics in Estrin's scheme (pairs, then the squared variable: Horner's operation count, half
-/// its dependency chain).
+/// The x reduction of a cell: the `[torque, axial]` coefficients of `tq^k` at `tx`
+/// (`tx2 = tx^2`), twelve independent cubics in Estrin's scheme (pairs, then the squared
+/// variable: Horner's operation count, half its dependency chain).
+#[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
 #[inline(always)]
-fn reduce_x(regs: &[[[f64; 2]; 4]; 4], tx: f64, tx2: f64) -> [[f64; 2]; 4] {
-    let mut p = [[0.0; 2]; 4];
-    for (r, pk) in regs.iter().zip(p.iter_mut()) {
+fn reduce_x(regs: &[[[f64; 2]; 6]; 4], tx: f64, tx2: f64) -> [[f64; 2]; 6] {
+    let mut p = [[0.0; 2]; 6];
+    for (k, pk) in p.iter_mut().enumerate() {
         for (l, v) in pk.iter_mut().enumerate() {
-            *v = (r[3][l] * tx + r[2][l]) * tx2 + (r[1][l] * tx + r[0][l]);
+            *v = (regs[3][k][l] * tx + regs[2][k][l]) * tx2 + (regs[1][k][l] * tx + regs[0][k][l]);
         }
     }
     p
 }
 
-/// Channel `l` of a reduced cell, `[p_0, p_1, p_2, p_3]`: `0` the torque, `1` the axial force.
+/// `[torque, axial]` values of a reduced cell `p` at `tq` (`tq2 = tq^2`): the quintic
+/// `sum p_k tq^k` as `((p5 tq + p4) tq^2 + (p3 tq + p2)) tq^2 + (p1 tq + p0)`, lane by lane.
+#[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
 #[inline(always)]
-fn lane(p: &[[f64; 2]; 4], l: usize) -> [f64; 4] {
-    let (even, odd) = (p[2 * l], p[2 * l + 1]);
-    [even[0], odd[0], even[1], odd[1]]
+fn pair_values(p: &[[f64; 2]; 6], tq: f64, tq2: f64) -> [f64; 2] {
+    core::array::from_fn(|l| {
+        let b0 = p[1][l] * tq + p[0][l];
+        let b1 = p[3][l] * tq + p[2][l];
+        let b2 = p[5][l] * tq + p[4][l];
+        (b2 * tq2 + b1) * tq2 + b0
+    })
 }
 
-/// Torque value and d/dtq from the reduced torque row `p` at `tq` (`tq2 = tq^2`).
+/// `[d torque/dtq, d axial/dtq]` of a reduced cell: `(2 p2 tq + p1) + ((4 p4 tq + 3 p3) + 5 p5
+/// tq^2) tq^2`, lane by lane.
+#[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
 #[inline(always)]
-fn torque_q(p: &[f64; 4], tq: f64, tq2: f64) -> (f64, f64) {
-    let t = (p[3] * tq + p[2]) * tq2 + (p[1] * tq + p[0]);
-    let dt = (3.0 * p[3]) * tq2 + ((p[2] + p[2]) * tq + p[1]);
-    (t, dt)
-}
-
-/// Axial value from the reduced axial row `p`; `first` for the first q-cell (even basis, see
-/// [`Cell2`]): the top term is `p3 tq^3`, or `p3 tq^4` in the first q-cell.
-#[inline(always)]
-fn axial_q(p: &[f64; 4], tq: f64, tq2: f64, first: bool) -> f64 {
-    let top = if first { tq2 } else { tq };
-    (p[3] * top + p[2]) * tq2 + (p[1] * tq + p[0])
-}
-
-/// d/dtq of [`axial_q`].
-#[inline(always)]
-fn axial_dq(p: &[f64; 4], tq: f64, tq2: f64, first: bool) -> f64 {
-    let top_d = if first { 4.0 * tq2 * tq } else { 3.0 * tq2 };
-    p[3] * top_d + ((p[2] + p[2]) * tq + p[1])
-}
-
-/// Torque and axial values from a reduced cell `p` (see [`reduce_x`]) at `tq` (`tq2 = tq^2`):
-/// `(p3 top + p2) tq^2 + (p1 tq + p0)` with `top = tq`, or `tq^2` for the axial force in the
-/// first q-cell (what [`torque_q`] and [`axial_q`] compute for the values).
-#[inline(always)]
-fn pair_values(p: &[[f64; 2]; 4], tq: f64, tq2: f64, first: bool) -> [f64; 2] {
-    let top = if first { tq2 } else { tq };
-    // `[p1 tq + p0, p3 top + p2]` per channel.
-    let zt = [p[1][0] * tq + p[0][0], p[1][1] * tq + p[0][1]];
-    let za = [p[3][0] * tq + p[2][0], p[3][1] * top + p[2][1]];
-    [zt[1] * tq2 + zt[0], za[1] * tq2 + za[0]]
+fn pair_slopes(p: &[[f64; 2]; 6], tq: f64, tq2: f64) -> [f64; 2] {
+    core::array::from_fn(|l| {
+        let b0 = (p[2][l] + p[2][l]) * tq + p[1][l];
+        let b1 = (4.0 * p[4][l]) * tq + 3.0 * p[3][l];
+        (b1 + (5.0 * p[5][l]) * tq2) * tq2 + b0
+    })
 }
 
 /// The values of a cell's two channels at `(tx, tq)`, `[torque, axial force]`, with the sign
 /// bit of `sign_of` applied to the torque: [`reduce_x`], [`pair_values`] and [`odd`], bit for
 /// bit. On x86_64 written with SSE2 intrinsics (the x86_64 baseline), which fixes the register
-/// use of the plant's inlined lookup: left to itself, the compiler's vectorizer gathered the
-/// coefficients lane by lane (two loads and a shuffle per register, ~10 more instructions per
-/// lookup) and moved the torque through an integer register for its sign. The portable
-/// version elsewhere, and in tests on x86_64.
+/// use of the plant's inlined lookup (left to itself, the compiler's vectorizer gathered the
+/// coefficients lane by lane and moved the torque through an integer register for its sign).
+/// The portable version elsewhere, and in tests on x86_64.
 #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
 #[allow(unsafe_code)]
 #[inline(always)]
-fn cell_values(cc: &Cell2, tx: f64, tq: f64, first: bool, sign_of: f64) -> [f64; 2] {
-    use core::arch::x86_64::{
-        __m128d, _mm_add_pd, _mm_and_pd, _mm_load_pd, _mm_mul_pd, _mm_set1_pd, _mm_set_pd,
-        _mm_set_sd, _mm_storeu_pd, _mm_unpackhi_pd, _mm_unpacklo_pd, _mm_xor_pd,
-    };
-    let (tx2, tq2) = (tx * tx, tq * tq);
+fn cell_values(cc: &Cell2, tx: f64, tq: f64, sign_of: f64) -> [f64; 2] {
+    use core::arch::x86_64::{_mm_and_pd, _mm_set_sd, _mm_storeu_pd, _mm_xor_pd};
     let mut out = [0.0; 2];
     // SAFETY: the cfg above compiles this only where the target enables SSE2 (the x86_64
-    // baseline; a soft-float target such as x86_64-unknown-none takes the portable version); `Cell2` is aligned to 128 bytes, so each `[f64; 2]` pair of `regs` is 16-byte
-    // aligned as `_mm_load_pd` requires, and the pointers come from references (valid for
-    // reads of 16 bytes); `out` is two writable f64 for `_mm_storeu_pd` (no alignment needed).
+    // baseline; a soft-float target such as x86_64-unknown-none takes the portable version);
+    // `sse2_values` loads through references into the 128-byte aligned `Cell2` (see there), and
+    // `out` is two writable f64 for `_mm_storeu_pd` (no alignment needed).
     unsafe {
-        let ld = |i: usize, m: usize| _mm_load_pd(cc.regs[m][i].as_ptr());
-        let (vx, vx2) = (_mm_set1_pd(tx), _mm_set1_pd(tx2));
-        // `(r3 tx + r2) tx^2 + (r1 tx + r0)` per lane, as `reduce_x`.
-        let p: [__m128d; 4] = core::array::from_fn(|m| {
-            _mm_add_pd(
-                _mm_mul_pd(_mm_add_pd(_mm_mul_pd(ld(3, m), vx), ld(2, m)), vx2),
-                _mm_add_pd(_mm_mul_pd(ld(1, m), vx), ld(0, m)),
-            )
-        });
-        // As `pair_values`: `[p1 tq + p0, p3 top + p2]` per channel, then the high lanes times
-        // `tq^2` plus the low lanes, both channels in one register (`_mm_set_pd` takes the
-        // high lane first).
-        let top = if first { tq2 } else { tq };
-        let zt = _mm_add_pd(_mm_mul_pd(p[1], _mm_set1_pd(tq)), p[0]);
-        let za = _mm_add_pd(_mm_mul_pd(p[3], _mm_set_pd(top, tq)), p[2]);
-        let v = _mm_add_pd(
-            _mm_mul_pd(_mm_unpackhi_pd(zt, za), _mm_set1_pd(tq2)),
-            _mm_unpacklo_pd(zt, za),
-        );
+        let (v, _) = sse2_reduce_values(cc, tx, tq);
         // `odd`: XOR the torque with `[sign bit of sign_of, 0]`.
         let sign = _mm_and_pd(_mm_set_sd(sign_of), _mm_set_sd(-0.0));
         _mm_storeu_pd(out.as_mut_ptr(), _mm_xor_pd(v, sign));
@@ -269,63 +217,85 @@ fn cell_values(cc: &Cell2, tx: f64, tq: f64, first: bool, sign_of: f64) -> [f64;
     out
 }
 
-/// Torque, its `tq`-derivative and the axial force in a cell at `(tx, tq)`: [`reduce_x`], then
-/// [`torque_q`] and [`axial_q`], bit for bit, written with SSE2 intrinsics on x86_64 like
-/// [`cell_values`] (left to itself, the compiler regathered the coefficients lane by lane).
-/// A caller that drops the axial force gets the torque-only code (the compiler removes it).
+/// The SSE2 x reduction and q values of a cell (see [`reduce_x`], [`pair_values`]): the
+/// `[torque, axial]` register and the reduced coefficients.
+///
+/// # Safety
+/// Needs SSE2 (guaranteed by the cfg). Every `[f64; 2]` of `Cell2::regs` is 16-byte aligned
+/// (the struct is aligned to 128 bytes and its pairs are 16 bytes), as `_mm_load_pd` requires,
+/// and the pointers come from a reference (valid for reads of 16 bytes).
 #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
 #[allow(unsafe_code)]
 #[inline(always)]
-fn cell_all(cc: &Cell2, tx: f64, tq: f64, first: bool) -> (f64, f64, f64) {
-    use core::arch::x86_64::{
-        __m128d, _mm_add_pd, _mm_add_sd, _mm_cvtsd_f64, _mm_load_pd, _mm_mul_pd, _mm_mul_sd,
-        _mm_set1_pd, _mm_set_pd, _mm_set_sd, _mm_unpackhi_pd, _mm_unpacklo_pd,
-    };
-    // SAFETY: as in `cell_values`: the cfg above guarantees SSE2 and every pair of the 128-byte
-    // aligned `Cell2` is 16-byte aligned for `_mm_load_pd` (read through a reference).
+unsafe fn sse2_reduce_values(
+    cc: &Cell2,
+    tx: f64,
+    tq: f64,
+) -> (
+    core::arch::x86_64::__m128d,
+    [core::arch::x86_64::__m128d; 6],
+) {
+    use core::arch::x86_64::{__m128d, _mm_add_pd, _mm_load_pd, _mm_mul_pd, _mm_set1_pd};
+    // SAFETY: see the function's contract.
     unsafe {
-        let ld = |i: usize, m: usize| _mm_load_pd(cc.regs[m][i].as_ptr());
+        let ld = |i: usize, k: usize| _mm_load_pd(cc.regs[i][k].as_ptr());
         let (vx, vx2) = (_mm_set1_pd(tx), _mm_set1_pd(tx * tx));
-        // `[p0, p2]` and `[p1, p3]` of the torque, then of the axial force, as `reduce_x`.
-        let p: [__m128d; 4] = core::array::from_fn(|m| {
+        // `(r3 tx + r2) tx^2 + (r1 tx + r0)` per lane, as `reduce_x`.
+        let p: [__m128d; 6] = core::array::from_fn(|k| {
             _mm_add_pd(
-                _mm_mul_pd(_mm_add_pd(_mm_mul_pd(ld(3, m), vx), ld(2, m)), vx2),
-                _mm_add_pd(_mm_mul_pd(ld(1, m), vx), ld(0, m)),
+                _mm_mul_pd(_mm_add_pd(_mm_mul_pd(ld(3, k), vx), ld(2, k)), vx2),
+                _mm_add_pd(_mm_mul_pd(ld(1, k), vx), ld(0, k)),
             )
         });
-        let (vq, tq2) = (_mm_set1_pd(tq), tq * tq);
-        // Values `(p3 top + p2) tq^2 + (p1 tq + p0)` as in `cell_values`: `[torque, axial]`.
-        let top = if first { tq2 } else { tq };
-        let zt = _mm_add_pd(_mm_mul_pd(p[1], vq), p[0]);
-        let za = _mm_add_pd(_mm_mul_pd(p[3], _mm_set_pd(top, tq)), p[2]);
-        let v = _mm_add_pd(
-            _mm_mul_pd(_mm_unpackhi_pd(zt, za), _mm_set1_pd(tq2)),
-            _mm_unpacklo_pd(zt, za),
+        // As `pair_values`.
+        let (vq, vq2) = (_mm_set1_pd(tq), _mm_set1_pd(tq * tq));
+        let b0 = _mm_add_pd(_mm_mul_pd(p[1], vq), p[0]);
+        let b1 = _mm_add_pd(_mm_mul_pd(p[3], vq), p[2]);
+        let b2 = _mm_add_pd(_mm_mul_pd(p[5], vq), p[4]);
+        let v = _mm_add_pd(_mm_mul_pd(_mm_add_pd(_mm_mul_pd(b2, vq2), b1), vq2), b0);
+        (v, p)
+    }
+}
+
+/// Torque, its `tq`-derivative, the axial force and its `tq`-derivative in a cell at `(tx, tq)`
+/// (all unsigned: the torque's sign is the caller's): [`reduce_x`], [`pair_values`] and
+/// [`pair_slopes`], bit for bit, with SSE2 intrinsics on x86_64 like [`cell_values`]. A caller
+/// that drops some outputs gets the code without them (the compiler removes it).
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+#[allow(unsafe_code)]
+#[inline(always)]
+fn cell_all(cc: &Cell2, tx: f64, tq: f64) -> (f64, f64, f64, f64) {
+    use core::arch::x86_64::{_mm_add_pd, _mm_cvtsd_f64, _mm_mul_pd, _mm_set1_pd, _mm_unpackhi_pd};
+    // SAFETY: as in `cell_values` (SSE2 by the cfg; aligned reads through a reference).
+    unsafe {
+        let (v, p) = sse2_reduce_values(cc, tx, tq);
+        let (vq, vq2) = (_mm_set1_pd(tq), _mm_set1_pd(tq * tq));
+        // As `pair_slopes`.
+        let b0 = _mm_add_pd(_mm_mul_pd(_mm_add_pd(p[2], p[2]), vq), p[1]);
+        let b1 = _mm_add_pd(
+            _mm_mul_pd(_mm_mul_pd(_mm_set1_pd(4.0), p[4]), vq),
+            _mm_mul_pd(_mm_set1_pd(3.0), p[3]),
         );
-        // `dt = (3 p3) tq^2 + ((p2 + p2) tq + p1)` of the torque, in scalars (low lanes).
-        let (p1, p2, p3) = (
-            p[1],
-            _mm_unpackhi_pd(p[0], p[0]),
-            _mm_unpackhi_pd(p[1], p[1]),
-        );
-        let inner = _mm_add_sd(_mm_mul_sd(_mm_add_sd(p2, p2), vq), p1);
-        let dt = _mm_add_sd(
-            _mm_mul_sd(_mm_mul_sd(_mm_set_sd(3.0), p3), _mm_set_sd(tq2)),
-            inner,
-        );
-        let a = _mm_unpackhi_pd(v, v);
-        (_mm_cvtsd_f64(v), _mm_cvtsd_f64(dt), _mm_cvtsd_f64(a))
+        let top = _mm_mul_pd(_mm_mul_pd(_mm_set1_pd(5.0), p[5]), vq2);
+        let d = _mm_add_pd(_mm_mul_pd(_mm_add_pd(b1, top), vq2), b0);
+        (
+            _mm_cvtsd_f64(v),
+            _mm_cvtsd_f64(d),
+            _mm_cvtsd_f64(_mm_unpackhi_pd(v, v)),
+            _mm_cvtsd_f64(_mm_unpackhi_pd(d, d)),
+        )
     }
 }
 
 /// Portable [`cell_all`].
 #[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
 #[inline(always)]
-fn cell_all_portable(cc: &Cell2, tx: f64, tq: f64, first: bool) -> (f64, f64, f64) {
+fn cell_all_portable(cc: &Cell2, tx: f64, tq: f64) -> (f64, f64, f64, f64) {
     let p = reduce_x(&cc.regs, tx, tx * tx);
     let tq2 = tq * tq;
-    let (t, dt) = torque_q(&lane(&p, 0), tq, tq2);
-    (t, dt, axial_q(&lane(&p, 1), tq, tq2, first))
+    let [t, a] = pair_values(&p, tq, tq2);
+    let [dt, da] = pair_slopes(&p, tq, tq2);
+    (t, dt, a, da)
 }
 
 #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
@@ -334,9 +304,9 @@ use cell_all_portable as cell_all;
 /// Portable [`cell_values`] (the same operations in the same order).
 #[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
 #[inline(always)]
-fn cell_values_portable(cc: &Cell2, tx: f64, tq: f64, first: bool, sign_of: f64) -> [f64; 2] {
+fn cell_values_portable(cc: &Cell2, tx: f64, tq: f64, sign_of: f64) -> [f64; 2] {
     let p = reduce_x(&cc.regs, tx, tx * tx);
-    let [t, a] = pair_values(&p, tq, tq * tq, first);
+    let [t, a] = pair_values(&p, tq, tq * tq);
     [odd(sign_of.to_bits() & (1 << 63), t), a]
 }
 
@@ -395,96 +365,80 @@ impl Default for Cursor {
 
 /// Monomial coefficients of the cubic Hermite basis on [0, 1]: value at 0, slope at 0, value at
 /// 1, slope at 1.
-#[cfg(feature = "alloc")]
-const HERMITE_POLY: [[f64; 5]; 4] = [
-    [1.0, 0.0, -3.0, 2.0, 0.0],
-    [0.0, 1.0, -2.0, 1.0, 0.0],
-    [0.0, 0.0, 3.0, -2.0, 0.0],
-    [0.0, 0.0, -1.0, 1.0, 0.0],
+const CUBIC: [[f64; 4]; 4] = [
+    [1.0, 0.0, -3.0, 2.0],
+    [0.0, 1.0, -2.0, 1.0],
+    [0.0, 0.0, 3.0, -2.0],
+    [0.0, 0.0, -1.0, 1.0],
 ];
-/// The even first-cell basis in q: nothing from q = 0, value `2t^2 - t^4`, slope `(t^4 - t^2)/2`.
-#[cfg(feature = "alloc")]
-const EVEN_POLY: [[f64; 5]; 4] = [
-    [0.0; 5],
-    [0.0; 5],
-    [0.0, 0.0, 2.0, 0.0, -1.0],
-    [0.0, 0.0, -0.5, 0.0, 0.5],
+/// Monomial coefficients of the quintic Hermite basis on [0, 1]: value, slope and second
+/// derivative at 0, then at 1.
+const QUINTIC: [[f64; 6]; 6] = [
+    [1.0, 0.0, 0.0, -10.0, 15.0, -6.0],
+    [0.0, 1.0, 0.0, -6.0, 8.0, -3.0],
+    [0.0, 0.0, 0.5, -1.5, 1.5, -0.5],
+    [0.0, 0.0, 0.0, 10.0, -15.0, 6.0],
+    [0.0, 0.0, 0.0, -4.0, 7.0, -3.0],
+    [0.0, 0.0, 0.0, 0.5, -1.0, 0.5],
 ];
 
-/// Monomial coefficients `a[i][j]` of the bicubic Hermite patch of one channel in cell `(i, j)`.
-#[cfg(feature = "alloc")]
-fn patch(nodes: &[Node], g: &Grid, i: usize, j: usize, even_first: bool) -> [[f64; 5]; 4] {
+/// Monomial coefficients `u[i][k]` of `tx^i tq^k` of the energy patch in cell `(i, j)`: cubic
+/// Hermite in x (the energy and `dU/dx = -F_ax` at the nodes), quintic Hermite in q (the energy,
+/// `dU/dq = tau` and `d2U/dq2 = k` at the nodes), with the cross derivatives `d2U/dxdq =
+/// dtau/dx` and `d3U/dxdq2 = dk/dx` at the nodes: the torque nodes `[tau, dtau/dx, k, dk/dx]`
+/// and the energy nodes `[U, -F_ax, ...]` hold all six. C1 in x and C2 in q across cells.
+fn energy_patch(torque: &[Node], energy: &[Node], g: &Grid, i: usize, j: usize) -> [[f64; 6]; 4] {
     let (hx, hq) = (g.hx(), g.hq());
-    let qpoly = if even_first && j == 0 {
-        &EVEN_POLY
-    } else {
-        &HERMITE_POLY
-    };
-    let mut a = [[0.0; 5]; 4];
+    let mut u = [[0.0; 6]; 4];
     for ea in 0..2 {
         for eb in 0..2 {
-            let n = &nodes[(i + ea) * g.nq + j + eb];
-            // (x basis, q basis, weight) for [f, f_x, f_q, f_xq].
+            let k = (i + ea) * g.nq + j + eb;
+            let (t, e) = (&torque[k], &energy[k]);
+            // (x basis, q basis, weight): value / slope in x times value / slope / curvature in q.
             let terms = [
-                (&HERMITE_POLY[2 * ea], &qpoly[2 * eb], n[0]),
-                (&HERMITE_POLY[2 * ea + 1], &qpoly[2 * eb], n[1] * hx),
-                (&HERMITE_POLY[2 * ea], &qpoly[2 * eb + 1], n[2] * hq),
-                (
-                    &HERMITE_POLY[2 * ea + 1],
-                    &qpoly[2 * eb + 1],
-                    n[3] * hx * hq,
-                ),
+                (2 * ea, 3 * eb, e[0]),
+                (2 * ea + 1, 3 * eb, e[1] * hx),
+                (2 * ea, 3 * eb + 1, t[0] * hq),
+                (2 * ea + 1, 3 * eb + 1, t[1] * hx * hq),
+                (2 * ea, 3 * eb + 2, t[2] * hq * hq),
+                (2 * ea + 1, 3 * eb + 2, t[3] * hx * hq * hq),
             ];
-            for (px, pq, w) in terms {
-                for (ix, cx) in px.iter().take(4).enumerate() {
-                    for (iq, cq) in pq.iter().enumerate() {
-                        a[ix][iq] += w * cx * cq;
+            for (bx, bq, w) in terms {
+                for (ix, cx) in CUBIC[bx].iter().enumerate() {
+                    for (iq, cq) in QUINTIC[bq].iter().enumerate() {
+                        u[ix][iq] += w * cx * cq;
                     }
                 }
             }
         }
     }
-    a
+    u
 }
 
-/// Hermite basis of one axis at one lookup: value weights and q-derivative weights per node
-/// slot `[value at start, slope at start, value at end, slope at end]`, slopes pre-scaled.
-#[derive(Clone, Copy)]
-struct Basis {
-    wx: [f64; 4],
-    wq: [f64; 4],
-    dwq: [f64; 4],
-}
-
-#[inline(always)]
-fn hermite(t: f64) -> ([f64; 4], [f64; 4]) {
-    let t2 = t * t;
-    let t3 = t2 * t;
-    (
-        [
-            2.0 * t3 - 3.0 * t2 + 1.0,
-            t3 - 2.0 * t2 + t,
-            -2.0 * t3 + 3.0 * t2,
-            t3 - t2,
-        ],
-        [
-            6.0 * t2 - 6.0 * t,
-            3.0 * t2 - 4.0 * t + 1.0,
-            -6.0 * t2 + 6.0 * t,
-            3.0 * t2 - 2.0 * t,
-        ],
-    )
-}
-
-#[inline(always)]
-fn even_first_cell(t: f64) -> ([f64; 4], [f64; 4]) {
-    let t2 = t * t;
-    let t3 = t2 * t;
-    let t4 = t2 * t2;
-    (
-        [0.0, 0.0, 2.0 * t2 - t4, 0.5 * (t4 - t2)],
-        [0.0, 0.0, 4.0 * t - 4.0 * t3, 2.0 * t3 - t],
-    )
+/// The cell coefficients of cell `(i, j)` (see [`Cell2`]) from the node tables: the torque is
+/// the energy patch's q-derivative, the axial force minus its x-derivative.
+fn make_cell(torque: &[Node], energy: &[Node], g: &Grid, i: usize, j: usize) -> Cell2 {
+    let u = energy_patch(torque, energy, g, i, j);
+    let (ihx, ihq) = (1.0 / g.hx(), 1.0 / g.hq());
+    let mut c = Cell2 {
+        regs: [[[0.0; 2]; 6]; 4],
+    };
+    for (ix, row) in c.regs.iter_mut().enumerate() {
+        for (k, pair) in row.iter_mut().enumerate() {
+            let t = if k < 5 {
+                (k + 1) as f64 * u[ix][k + 1] * ihq
+            } else {
+                0.0
+            };
+            let a = if ix < 3 {
+                -((ix + 1) as f64) * u[ix + 1][k] * ihx
+            } else {
+                0.0
+            };
+            *pair = [t, a];
+        }
+    }
+    c
 }
 
 /// Cell coordinates of a lookup: indices, local coordinates and spacings.
@@ -522,7 +476,9 @@ fn extend(v: f64, slope: f64, beyond: f64) -> f64 {
 impl<'a> MapView<'a> {
     /// A view over node tables laid out as [`TorqueMap`] stores them (`nx * nq` nodes per
     /// channel, index `i * nq + j`, and `nx` safe deflections). `None` if a size is wrong or the
-    /// grid is degenerate.
+    /// grid is degenerate. The axial-force table is checked for its size only: the lookups
+    /// derive the axial force from the energy interpolant (`-dU/dx`), so that torque and axial
+    /// force are the derivatives of one function.
     pub fn new(
         grid: Grid,
         eta: f64,
@@ -548,12 +504,9 @@ impl<'a> MapView<'a> {
             grid,
             eta,
             torque,
-            axial,
             energy,
             safe,
             cells: None,
-            hx,
-            hq,
             inv_hx: 1.0 / hx,
             inv_hq: 1.0 / hq,
             top_x: (grid.nx - 1) as f64,
@@ -613,13 +566,13 @@ impl<'a> MapView<'a> {
         (i, tx, j, tq)
     }
 
-    /// The fast path's cell of `(x_r, q)` inside the table: its coefficients, `tx`, `tq` (as
-    /// [`cell`](Self::cell) gives them) and whether it is in the first q-row. `None` off the
-    /// roller travel, beyond `q_max` (NaN included) or without cell coefficients: the general
-    /// path then (one branch, so the fast path carries neither the clamp nor the linear
-    /// extension's selects, and its `in_range` is true).
+    /// The fast path's cell of `(x_r, q)` inside the table: its coefficients, `tx` and `tq` (as
+    /// [`cell`](Self::cell) gives them). `None` off the roller travel, beyond `q_max` (NaN
+    /// included) or without cell coefficients: the general path then (one branch, so the fast
+    /// path carries neither the clamp nor the linear extension's selects, and its `in_range` is
+    /// true).
     #[inline(always)]
-    fn inside(&self, x_r: f64, q: f64) -> Option<(&'a Cell2, f64, f64, bool)> {
+    fn inside(&self, x_r: f64, q: f64) -> Option<(&'a Cell2, f64, f64)> {
         let cells = self.cells?;
         let g = &self.grid;
         let aq = q.abs();
@@ -631,78 +584,17 @@ impl<'a> MapView<'a> {
         let fx = if fx > self.top_x { self.top_x } else { fx };
         let (i, tx) = split(fx, self.last_x);
         let (j, tq) = split(aq * self.inv_hq, self.last_q);
-        Some((&cells[i * (g.nq - 1) + j], tx, tq, j == 0))
+        Some((&cells[i * (g.nq - 1) + j], tx, tq))
     }
 
-    /// The Hermite weights of a cell. For an `even` channel (axial force, energy: `f(0) =
-    /// f_q(0) = 0`, `f ~ a q^2 + b q^4`) the first q-cell uses the even basis `{q^2, q^4}` fitted
-    /// to the node at `q = h`, which a cubic cannot represent: it would leave a relative error
-    /// `~ (h/scale)^2` next to `q = 0`.
+    /// The coefficients of cell `c`: the view's table, or computed from the nodes (the same
+    /// numbers, [`make_cell`]) when the view has none.
     #[inline(always)]
-    fn basis(&self, c: &Cell, even: bool) -> Basis {
-        let (bx, _) = hermite(c.tx);
-        let (bq, dq) = if even && c.j == 0 {
-            even_first_cell(c.tq)
-        } else {
-            hermite(c.tq)
-        };
-        let (hx, hq, ihq) = (self.hx, self.hq, self.inv_hq);
-        Basis {
-            wx: [bx[0], hx * bx[1], bx[2], hx * bx[3]],
-            wq: [bq[0], hq * bq[1], bq[2], hq * bq[3]],
-            dwq: [dq[0] * ihq, dq[1], dq[2] * ihq, dq[3]],
-        }
-    }
-
-    /// Bicubic Hermite value and q-derivative of one channel in a cell.
-    #[inline(always)]
-    fn eval(&self, nodes: &[Node], c: &Cell, b: &Basis) -> (f64, f64) {
-        let k00 = c.i * self.grid.nq + c.j;
-        let k10 = k00 + self.grid.nq;
-        // Two bounds checks instead of four: each row pair is contiguous.
-        let (r0, r1) = (&nodes[k00..k00 + 2], &nodes[k10..k10 + 2]);
-        let n = [&r0[0], &r0[1], &r1[0], &r1[1]];
-        let mut v = 0.0;
-        let mut d = 0.0;
-        for a in 0..2 {
-            let (wx, wxd) = (b.wx[2 * a], b.wx[2 * a + 1]);
-            for e in 0..2 {
-                let nd = n[a * 2 + e];
-                // Combine along x first: value- and slope-in-q coefficients of this q end.
-                let fv = nd[0] * wx + nd[1] * wxd;
-                let fd = nd[2] * wx + nd[3] * wxd;
-                v += fv * b.wq[2 * e] + fd * b.wq[2 * e + 1];
-                d += fv * b.dwq[2 * e] + fd * b.dwq[2 * e + 1];
-            }
-        }
-        (v, d)
-    }
-
-    /// The cell coefficients of `c` (fast path), if the view has them.
-    #[inline(always)]
-    fn cell2(&self, c: &Cell) -> Option<&'a Cell2> {
+    fn coeffs(&self, c: &Cell) -> Cell2 {
         match self.cells {
-            Some(cells) => Some(&cells[c.i * (self.grid.nq - 1) + c.j]),
-            None => None,
+            Some(cells) => cells[c.i * (self.grid.nq - 1) + c.j],
+            None => make_cell(self.torque, self.energy, &self.grid, c.i, c.j),
         }
-    }
-
-    /// Torque (before the sign and the linear extension) and stiffness in a cell.
-    #[inline(always)]
-    fn torque_at(&self, c: &Cell) -> (f64, f64) {
-        match self.cell2(c) {
-            Some(cc) => {
-                let (t, k, _) = cell_all(cc, c.tx, c.tq, c.j == 0);
-                (t, k * self.inv_hq)
-            }
-            None => self.eval(self.torque, c, &self.basis(c, false)),
-        }
-    }
-
-    /// Axial force and its q-derivative in a cell, node path.
-    #[inline(always)]
-    fn axial_nodes(&self, c: &Cell) -> (f64, f64) {
-        self.eval(self.axial, c, &self.basis(c, c.j == 0))
     }
 
     /// Spring torque and stiffness at `(x_r, q)`: [`lookup`](Self::lookup) without the axial
@@ -711,8 +603,8 @@ impl<'a> MapView<'a> {
     pub fn torque_stiffness(&self, x_r: f64, q: f64) -> (f64, f64) {
         match self.inside(x_r, q) {
             // What the general path gives inside the table (no linear extension).
-            Some((cc, tx, tq, first)) => {
-                let (t, k, _) = cell_all(cc, tx, tq, first);
+            Some((cc, tx, tq)) => {
+                let (t, k, _, _) = cell_all(cc, tx, tq);
                 (odd(q.to_bits() & (1 << 63), t), k * self.inv_hq)
             }
             None => self.torque_stiffness_general(x_r, q),
@@ -722,9 +614,8 @@ impl<'a> MapView<'a> {
     /// [`torque_stiffness`](Self::torque_stiffness) by the general path.
     #[inline(never)]
     fn torque_stiffness_general(&self, x_r: f64, q: f64) -> (f64, f64) {
-        let c = self.cell(x_r, q);
-        let (t, k) = self.torque_at(&c);
-        (odd(c.sign, extend(t, k, c.beyond)), k)
+        let l = self.lookup_general(x_r, q);
+        (l.torque, l.stiffness)
     }
 
     /// Spring torque, axial force and `in_range` at `(x_r, q)`: [`lookup`](Self::lookup)'s
@@ -734,8 +625,8 @@ impl<'a> MapView<'a> {
     pub fn torque_axial(&self, x_r: f64, q: f64) -> (f64, f64, bool) {
         match self.inside(x_r, q) {
             // What the general path gives inside the table, without the slopes.
-            Some((cc, tx, tq, first)) => {
-                let [t, a] = cell_values(cc, tx, tq, first, q);
+            Some((cc, tx, tq)) => {
+                let [t, a] = cell_values(cc, tx, tq, q);
                 (t, a, true)
             }
             None => self.torque_axial_general(x_r, q),
@@ -745,29 +636,8 @@ impl<'a> MapView<'a> {
     /// [`torque_axial`](Self::torque_axial) by the general path.
     #[inline(never)]
     fn torque_axial_general(&self, x_r: f64, q: f64) -> (f64, f64, bool) {
-        let c = self.cell(x_r, q);
-        let (torque, axial) = match self.cell2(&c) {
-            Some(cc) => {
-                let (tx, tq) = (c.tx, c.tq);
-                let (tx2, tq2) = (tx * tx, tq * tq);
-                let first = c.j == 0;
-                let p = reduce_x(&cc.regs, tx, tx2);
-                let [t, a] = pair_values(&p, tq, tq2, first);
-                let (pt, pa) = (lane(&p, 0), lane(&p, 1));
-                let (_, k) = torque_q(&pt, tq, tq2);
-                let ad = axial_dq(&pa, tq, tq2, first) * self.inv_hq;
-                (
-                    odd(c.sign, extend(t, k * self.inv_hq, c.beyond)),
-                    extend(a, ad, c.beyond),
-                )
-            }
-            None => {
-                let (t, k) = self.torque_at(&c);
-                let (a, ad) = self.axial_nodes(&c);
-                (odd(c.sign, extend(t, k, c.beyond)), extend(a, ad, c.beyond))
-            }
-        };
-        (torque, axial, c.in_range)
+        let l = self.lookup_general(x_r, q);
+        (l.torque, l.axial_force, l.in_range)
     }
 
     /// [`torque_axial`](Self::torque_axial) with a [`Cursor`]: bit for bit the same numbers,
@@ -800,7 +670,7 @@ impl<'a> MapView<'a> {
         };
         let cc = &cells[cur.i as usize * (g.nq - 1) + cur.j as usize];
         // Inside the table, as `torque_axial` gives it (no linear extension).
-        let [t, a] = cell_values(cc, tx, tq, cur.j == 0, q);
+        let [t, a] = cell_values(cc, tx, tq, q);
         (t, a, (x_r >= g.x_min) & (x_r <= g.x_max))
     }
 
@@ -831,8 +701,8 @@ impl<'a> MapView<'a> {
     fn lookup_inline(&self, x_r: f64, q: f64) -> Lookup {
         match self.inside(x_r, q) {
             // What the general path gives inside the table (no linear extension).
-            Some((cc, tx, tq, first)) => {
-                let (t, k, a) = cell_all(cc, tx, tq, first);
+            Some((cc, tx, tq)) => {
+                let (t, k, a, _) = cell_all(cc, tx, tq);
                 Lookup {
                     torque: odd(q.to_bits() & (1 << 63), t),
                     stiffness: k * self.inv_hq,
@@ -845,27 +715,15 @@ impl<'a> MapView<'a> {
         }
     }
 
-    /// [`lookup`](Self::lookup) by the general path.
+    /// [`lookup`](Self::lookup) by the general path: any point (the roller position clamped to
+    /// the travel, the deflection extended linearly beyond `q_max`), with or without cell
+    /// coefficients.
     #[inline(never)]
     fn lookup_general(&self, x_r: f64, q: f64) -> Lookup {
         let c = self.cell(x_r, q);
-        let (t, k, a, ad) = match self.cell2(&c) {
-            Some(cc) => {
-                // One x reduction serves both channels.
-                let (tq, tq2) = (c.tq, c.tq * c.tq);
-                let p = reduce_x(&cc.regs, c.tx, c.tx * c.tx);
-                let (t, k) = torque_q(&lane(&p, 0), tq, tq2);
-                let pa = lane(&p, 1);
-                let first = c.j == 0;
-                let ad = axial_dq(&pa, tq, tq2, first) * self.inv_hq;
-                (t, k * self.inv_hq, axial_q(&pa, tq, tq2, first), ad)
-            }
-            None => {
-                let (t, k) = self.torque_at(&c);
-                let (a, ad) = self.axial_nodes(&c);
-                (t, k, a, ad)
-            }
-        };
+        let cc = self.coeffs(&c);
+        let (t, k, a, ad) = cell_all(&cc, c.tx, c.tq);
+        let (k, ad) = (k * self.inv_hq, ad * self.inv_hq);
         let torque = odd(c.sign, extend(t, k, c.beyond));
         let axial_force = extend(a, ad, c.beyond);
         Lookup {
@@ -877,17 +735,26 @@ impl<'a> MapView<'a> {
         }
     }
 
-    /// Elastic energy stored in the leaves at `(x_r, q)`, J (exact-derivative interpolant of U,
-    /// whose q-derivative is the torque).
+    /// Elastic energy stored in the leaves at `(x_r, q)`, J: the energy patch whose q-derivative
+    /// is the looked-up torque and whose x-derivative is minus the looked-up axial force (beyond
+    /// `q_max`, the integral of the linearly extended torque).
     #[inline]
     pub fn energy(&self, x_r: f64, q: f64) -> f64 {
         let c = self.cell(x_r, q);
-        let (u, t) = self.eval(self.energy, &c, &self.basis(&c, true));
+        let u = energy_patch(self.torque, self.energy, &self.grid, c.i, c.j);
+        let mut v = 0.0;
+        for row in u.iter().rev() {
+            let mut r = 0.0;
+            for &coef in row.iter().rev() {
+                r = r * c.tq + coef;
+            }
+            v = v * c.tx + r;
+        }
         if c.beyond > 0.0 {
-            let (_, k) = self.eval(self.torque, &c, &self.basis(&c, false));
-            u + t * c.beyond + 0.5 * k * c.beyond * c.beyond
+            let (t, k, _, _) = cell_all(&self.coeffs(&c), c.tx, c.tq);
+            v + t * c.beyond + 0.5 * (k * self.inv_hq) * c.beyond * c.beyond
         } else {
-            u
+            v
         }
     }
 
@@ -932,6 +799,91 @@ impl<'a> MapView<'a> {
             }
         }
         Some(0.5 * (lo + hi))
+    }
+
+    /// The roller position whose local stiffness at the deflection `q` (rad) is `k` (Nm/rad):
+    /// the inverse of the map in both arguments, `stiffness(x_r, q) = k` solved for `x_r` (at
+    /// `q = 0` what [`roller_for_stiffness`](Self::roller_for_stiffness) solves). Safeguarded
+    /// Newton in `(ln x_r, ln k)` (the stiffness goes roughly as `x_r^-3`, so the steps are
+    /// nearly exact), starting at `guess` (m) when given, kept inside a bracket that falls back to
+    /// bisection: at most 64 lookups, typically 2-4 from a nearby guess, to 1e-12 of the
+    /// stiffness or of the travel. `k` beyond the stiffness range at `q` gives the end of the
+    /// travel. Returns the roller position and `d stiffness / d x_r` there (Nm/rad per m, for a
+    /// reference rate); `None` if `k` or `q` is not finite or `k <= 0`.
+    pub fn roller_for_stiffness_at(
+        &self,
+        k: f64,
+        q: f64,
+        guess: Option<f64>,
+    ) -> Option<(f64, f64)> {
+        if !(k.is_finite() && q.is_finite() && k > 0.0) {
+            return None;
+        }
+        let g = &self.grid;
+        let stiff = |x: f64| self.torque_stiffness(x, q).1;
+        let (mut lo, mut hi) = (g.x_min, g.x_max);
+        let (k_lo, k_hi) = (stiff(lo), stiff(hi));
+        // The end points' slopes in (ln x, ln k), for the rate at the ends.
+        let slope_end = |x0: f64, x1: f64, k0: f64, k1: f64| {
+            (libm::log(k1 / k0) / libm::log(x1 / x0)) * k0 / x0
+        };
+        if k >= k_lo {
+            let x1 = lo + 1e-3 * (hi - lo);
+            return Some((lo, slope_end(lo, x1, k_lo, stiff(x1))));
+        }
+        if k <= k_hi {
+            let x0 = hi - 1e-3 * (hi - lo);
+            return Some((hi, slope_end(hi, x0, k_hi, stiff(x0))));
+        }
+        let ln_k = libm::log(k);
+        let mut x = match guess {
+            Some(x) if x > lo && x < hi => x,
+            // The roller of k at q = 0 in the k ~ x^-3 law through the soft end.
+            _ => (hi * libm::cbrt(k_hi / k)).clamp(lo, hi),
+        };
+        // The local exponent d ln k / d ln x (about -3), refined by secants.
+        let mut p = -3.0;
+        let mut prev: Option<(f64, f64)> = None;
+        let mut dkdx = p * k / x;
+        for _ in 0..64 {
+            let kx = stiff(x);
+            if !(kx > 0.0) {
+                // Outside the model's meaningful range: bisect.
+                x = 0.5 * (lo + hi);
+                continue;
+            }
+            let (lx, lk) = (libm::log(x), libm::log(kx));
+            if let Some((plx, plk)) = prev {
+                if lx != plx {
+                    let ps = (lk - plk) / (lx - plx);
+                    if ps < 0.0 && ps.is_finite() {
+                        p = ps;
+                    }
+                }
+            }
+            dkdx = p * kx / x;
+            let err = lk - ln_k;
+            if err.abs() <= 1e-12 {
+                break;
+            }
+            // The stiffness falls with x: too stiff means move out.
+            if kx > k {
+                lo = x;
+            } else {
+                hi = x;
+            }
+            if hi - lo <= 1e-12 * (g.x_max - g.x_min) {
+                break;
+            }
+            prev = Some((lx, lk));
+            let step = libm::exp(lx - err / p);
+            x = if step > lo && step < hi {
+                step
+            } else {
+                0.5 * (lo + hi)
+            };
+        }
+        Some((x, dkdx))
     }
 
     /// Batched lookup over slices (all of one length): what the bindings call with numpy
@@ -1124,27 +1076,7 @@ impl TorqueMap {
         let mut cells = Vec::with_capacity((grid.nx - 1) * (grid.nq - 1));
         for i in 0..grid.nx - 1 {
             for j in 0..grid.nq - 1 {
-                let t = patch(&torque, &grid, i, j, false);
-                let a = patch(&axial, &grid, i, j, true);
-                let mut c = Cell2 {
-                    regs: [[[0.0; 2]; 4]; 4],
-                };
-                for ix in 0..4 {
-                    let a3 = if j == 0 {
-                        // Even basis: only tq^2 and tq^4 (EVEN_POLY), so the tq^3 slot is free.
-                        debug_assert!(a[ix][1] == 0.0 && a[ix][3] == 0.0);
-                        a[ix][4]
-                    } else {
-                        debug_assert!(a[ix][4] == 0.0);
-                        a[ix][3]
-                    };
-                    let (t, a) = (&t[ix], &a[ix]);
-                    let r = [[t[0], t[2]], [t[1], t[3]], [a[0], a[2]], [a[1], a3]];
-                    for (m, v) in r.into_iter().enumerate() {
-                        c.regs[m][ix] = v;
-                    }
-                }
-                cells.push(c);
+                cells.push(make_cell(&torque, &energy, &grid, i, j));
             }
         }
         TorqueMap {
@@ -1465,17 +1397,16 @@ mod tests {
         for (n, cc) in map.cells.iter().enumerate() {
             for _ in 0..50 {
                 let (tx, tq, sign_of) = (next(), next(), next() - 0.5);
-                let first = n % 9 == 0;
                 let (a, b) = (
-                    cell_values(cc, tx, tq, first, sign_of),
-                    cell_values_portable(cc, tx, tq, first, sign_of),
+                    cell_values(cc, tx, tq, sign_of),
+                    cell_values_portable(cc, tx, tq, sign_of),
                 );
                 assert_eq!(a.map(bits), b.map(bits), "{n} {tx} {tq}");
             }
         }
     }
 
-    /// The SSE2 evaluation of all three numbers (x86_64) and the portable one give the same
+    /// The SSE2 evaluation of all four numbers (x86_64) and the portable one give the same
     /// bits.
     #[test]
     fn cell_all_matches_the_portable_version() {
@@ -1483,13 +1414,10 @@ mod tests {
         let mut next = rng(5);
         for (n, cc) in map.cells.iter().enumerate() {
             for _ in 0..50 {
-                let (tx, tq, first) = (next(), next(), n % 9 == 0);
-                let (a, b) = (
-                    cell_all(cc, tx, tq, first),
-                    cell_all_portable(cc, tx, tq, first),
-                );
-                let b3 = |v: (f64, f64, f64)| (bits(v.0), bits(v.1), bits(v.2));
-                assert_eq!(b3(a), b3(b), "{n} {tx} {tq}");
+                let (tx, tq) = (next(), next());
+                let (a, b) = (cell_all(cc, tx, tq), cell_all_portable(cc, tx, tq));
+                let b4 = |v: (f64, f64, f64, f64)| (bits(v.0), bits(v.1), bits(v.2), bits(v.3));
+                assert_eq!(b4(a), b4(b), "{n} {tx} {tq}");
             }
         }
     }

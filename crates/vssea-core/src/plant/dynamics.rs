@@ -1,5 +1,7 @@
 //! The plant: the three bodies of the paper's Eq. 1 with the VSAM spring between gear and link,
-//! friction, hard stops, driver current limits, a load torque and a wall; fixed-step RK4.
+//! friction and the gear's and screw's load-dependent losses, hard stops, the motors as
+//! electrical machines behind their drivers (current limits, current loop, supply voltage), a
+//! load torque, Eq. 1's disturbance torques and a wall; fixed-step RK4.
 //!
 //! Conventions (the equations as implemented are in `docs/dynamics.md`):
 //! - State `[q_m1, w_m1, q_l, w_l, q_m2, w_m2]` in f64: motor-1 angle and speed (motor side of
@@ -11,17 +13,23 @@
 //! - The leaves push the rollers toward the free end (`+x_r`, softer) with the axial force
 //!   `F_ax >= 0`; through the ball screw that is a torque `+eta F_ax` on motor 2, minus the
 //!   screw friction. `tau_s^dis` of Eq. 1 is `-eta F_ax` (the torque needed to hold).
-//! - Motor torques are `kt * i` with `i` the driver's output current after its limits.
-//!   Gear efficiency is not applied to the dynamics (gear losses are the viscous and Coulomb
-//!   terms); `config.gear.efficiency` only enters the catalogue torque figure.
-//! - Coulomb friction is regularised as `c * v / sqrt(v^2 + v_eps^2)` (smooth, odd, below `c`
-//!   in magnitude, cheaper than `tanh`), `v_eps` = [`PlantOptions::friction_speed`] in each
-//!   coordinate's own speed.
+//! - Motor torques are `kt * i` with `i` the current the driver pushes: its current loop
+//!   follows the set-point (after the driver's current limits) as a first-order lag of the
+//!   driver's bandwidth, solved exactly over the tick, and never beyond what its output voltage
+//!   can drive against the back-EMF, `|R i + w / k_n| <= V_max` ([`MotorModel::Electrical`],
+//!   the default; [`MotorModel::CurrentSource`] is the ideal driver).
+//! - The gear loses `1/eff - 1` of the transmitted torque when motor 1 drives the output and
+//!   `1 - eff_b` when the output back-drives it; the ball screw likewise on motor 2.
+//! - Coulomb-like terms (the gear's and screw's losses, motor, link and relative friction) use
+//!   the regularised sign `v / sqrt(v^2 + v_eps^2)` (smooth, odd, below 1 in magnitude), with
+//!   `v_eps` = [`PlantOptions::friction_speed`] on the motor shafts and
+//!   [`PlantOptions::link_friction_speed`] on the link and the deflection rate, wide enough for
+//!   RK4 at the default step to resolve every reversal (`docs/dynamics.md`, the error table).
 //!
-//! Commands and the load torque are held constant over a control tick (zero-order hold) and
-//! the state is advanced by `substeps` classical RK4 steps of `h = dt / substeps` (fourth
-//! order, `tests/integrator_order.rs`). Nothing here allocates, and the same inputs give the
-//! same bits (`tests/golden_hash.rs`).
+//! The current set-points, the load and disturbance torques are held constant over a control
+//! tick (zero-order hold) and the state is advanced by `substeps` classical RK4 steps of
+//! `h = dt / substeps` (fourth order, `tests/integrator_order.rs`). Nothing here allocates, and
+//! the same inputs give the same bits (`tests/golden_hash.rs`).
 
 use crate::config::ActuatorConfig;
 use crate::fault::{check, Faults, SetupError};
@@ -65,6 +73,22 @@ pub enum CurrentLimit {
     PeakThenContinuous,
 }
 
+/// How a driver turns its current set-point into the motor's current.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum MotorModel {
+    /// An ideal current source: the set-point (after the current limits) flows at once, at any
+    /// speed (for analysis and cross-checks).
+    CurrentSource,
+    /// The motor as an electrical machine behind its driver (the default): the current follows
+    /// the set-point as a first-order lag of `config.motorX.current_bandwidth`, and the
+    /// terminal voltage `R i + w / k_n` stays within `+-output_voltage_ratio * supply_voltage`,
+    /// so the current the driver can push falls with speed along the catalogue's speed-torque
+    /// line.
+    #[default]
+    Electrical,
+}
+
 /// Model options that are not physical parameters of the actuator (those are in
 /// [`ActuatorConfig`]). [`PlantOptions::default`] documents each choice.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -72,9 +96,15 @@ pub enum CurrentLimit {
 pub struct PlantOptions {
     /// Spring model.
     pub spring: SpringModel,
-    /// Regularisation speed `v_eps` of every Coulomb term, rad/s (in the coordinate's own
-    /// speed: motor-side for the motors). Default 1e-2.
+    /// Regularisation speed `v_eps` of the Coulomb-like terms on the motor shafts (the gear's
+    /// and the ball screw's losses, motor Coulomb friction), rad/s at the motor. Default 1: at
+    /// the default step RK4 resolves a reversal of either motor (`docs/dynamics.md`).
     pub friction_speed: f64,
+    /// Regularisation speed of the link's Coulomb friction and of the relative (VSAM)
+    /// friction, rad/s of the link and of the deflection rate. Default 0.1.
+    pub link_friction_speed: f64,
+    /// The drivers and motors (default [`MotorModel::Electrical`]).
+    pub motor_model: MotorModel,
     /// Stiffness of the deflection hard stop at `+-vsam.deflection_limit`, Nm/rad.
     /// Default 2e4 (20x the stiffest spring; resolved by RK4 at h = 0.1 ms).
     pub deflection_stop_stiffness: f64,
@@ -103,7 +133,9 @@ impl Default for PlantOptions {
     fn default() -> Self {
         PlantOptions {
             spring: SpringModel::Map,
-            friction_speed: 1e-2,
+            friction_speed: 1.0,
+            link_friction_speed: 0.1,
+            motor_model: MotorModel::Electrical,
             deflection_stop_stiffness: 2e4,
             deflection_stop_damping: 250.0,
             roller_stop_stiffness: 1e8,
@@ -224,16 +256,65 @@ impl Coords {
     fn add(self, b: Coords) -> Coords {
         self.axpy(1.0, b)
     }
+
+    /// `self` with `d = [motor 1, motor 2]` added to the motor coordinates.
+    #[inline(always)]
+    fn shift(self, d: [f64; 2]) -> Coords {
+        Coords {
+            ml: [self.ml[0] + d[0], self.ml[1]],
+            m2: self.m2 + d[1],
+        }
+    }
 }
 
-/// Per-tick constants of the right-hand side: the held motor torques and load torque divided
-/// by their inertias.
+/// The current loops' transient at one stage time, per motor, over the inertias: the torque
+/// `g`, its integral `gv` (a speed) and double integral `gp` (an angle) since the tick began.
+#[derive(Clone, Copy, Debug)]
+struct Transient {
+    g: [f64; 2],
+    gv: [f64; 2],
+    gp: [f64; 2],
+}
+
+/// Per-tick constants of the right-hand side, over the inertias: the held disturbance and
+/// load torques, and the motor torques' set-point and transient.
 #[derive(Clone, Copy, Debug)]
 struct Held {
-    /// `[kt1 i1 / J~_m1, -tau_l / J_l]`.
+    /// `[-tau_m1^dis / J~_m1, -tau_l / J_l]`.
     ml: [f64; 2],
-    /// `kt2 i2 / J_m2`.
+    /// `-tau_m2^dis / J_m2`.
     m2: f64,
+    /// Motor torques `kt i / J` of the current set-points `[motor 1, motor 2]`.
+    set: [f64; 2],
+    /// Their transient at the start of the tick, `kt (i_0 - i_set) / J`; the current loop
+    /// decays it by `exp(-t / tau)` over the tick.
+    transient: [f64; 2],
+}
+
+/// What [`Plant::integrate`] returns for one tick.
+#[derive(Clone, Copy, Debug)]
+struct Integrated {
+    r: Coords,
+    v: Coords,
+    /// Whether the spring stayed inside the map at every stage.
+    in_range: bool,
+    /// Whether each driver's voltage limit acted at some stage.
+    clipped: [bool; 2],
+    /// Per motor, `[integral of a, of a^2, of a w]` over the tick (`a` the motor torque over J).
+    sums: [[f64; 3]; 2],
+    /// The current loops' decay `exp(-dt / tau)` over the whole tick.
+    decay_end: [f64; 2],
+}
+
+/// The inputs held over one tick besides the current set-points (Eq. 1), Nm.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Inputs {
+    /// External load torque `tau_l` on the link (enters as `-tau_l`).
+    pub load: f64,
+    /// Eq. 1's disturbance `tau_m1^dis` on motor 1, at the motor shaft (enters as `-tau_m1^dis`).
+    pub motor1_disturbance: f64,
+    /// Eq. 1's disturbance `tau_m2^dis` on motor 2 (enters as `-tau_m2^dis`).
+    pub motor2_disturbance: f64,
 }
 
 /// The spring at one point: what a recording needs (not used in the integrator's hot path).
@@ -301,8 +382,14 @@ pub struct EnergyAccount {
 /// What one control tick of the plant did.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct StepReport {
-    /// Driver output currents `[motor 1, motor 2]` applied over the tick, A.
+    /// The drivers' current set-points `[motor 1, motor 2]` over the tick after their current
+    /// limits (the current loops' references), A; with [`MotorModel::CurrentSource`] also the
+    /// currents that flowed.
     pub currents: [f64; 2],
+    /// The motor currents averaged over the tick (charge / dt), A.
+    pub mean_currents: [f64; 2],
+    /// The motor currents at the end of the tick (what flows when the next sample is taken), A.
+    pub end_currents: [f64; 2],
     /// Faults met during the tick.
     pub faults: Faults,
 }
@@ -412,10 +499,8 @@ struct Params {
     inv_n: f64,
     /// `J~_m1 = J_m1 + J_g / N^2` (motor side).
     j1: f64,
-    kt1: f64,
     jl: f64,
     j2: f64,
-    kt2: f64,
     /// `[1 / J~_m1, 1 / J_l]`, and `1 / J_m2`.
     ij: [f64; 2],
     ij2: f64,
@@ -440,13 +525,24 @@ struct Params {
     /// with `c_f = 1/eff - 1` (driving) and `c_b = 1 - eff_b` (back-driven).
     c_mid: f64,
     c_half: f64,
+    /// The gear's loss per unit transmitted torque `T`, the same law: `c_mid |T| s + c_half T
+    /// s^2` opposing motor 1 (`s` its regularised sign; back-driven when `T s > 0`).
+    g_mid: f64,
+    g_half: f64,
+    /// The drivers' voltage limit in acceleration units: motor `m`'s torque over its inertia
+    /// stays within `[-volt_a - volt_b w, volt_a - volt_b w]` (`volt_a = kt V_max / (R J)`,
+    /// `volt_b = kt / (k_n R J)`); infinite and zero for the current-source model.
+    volt_a: [f64; 2],
+    volt_b: [f64; 2],
     /// Whether any of `c_rel`, `c1`, `cl` is nonzero (selects the integration loop).
     coulomb: bool,
     x_min: f64,
     x_max: f64,
     k_roll: f64,
     d_roll: f64,
+    /// `v_eps^2` on the motor shafts and on the link / deflection rate.
     eps2: f64,
+    eps2_l: f64,
     wall: Option<Wall>,
 }
 
@@ -469,17 +565,18 @@ fn stop_force(pen: f64, pen_rate: f64, k: f64, d: f64) -> f64 {
 
 impl Params {
     /// The accelerations of Eq. 1 at positions `r` and speeds `v` with the spring
-    /// `spring(x_r, q) -> (tau_s, F_ax, in_range)` and the held inputs `held`; also whether the
-    /// spring stayed inside the map.
+    /// `spring(x_r, q) -> (tau_s, F_ax, in_range)`, the held inputs `held` and the motor torques
+    /// `u` (over their inertias) the current loops give at this stage before the voltage limit,
+    /// less the current loops' transients `g` (what the integrator's motor coordinates leave
+    /// out, see [`Plant::integrate`]); also whether the spring stayed inside the map and the
+    /// motor torques after the voltage limit (over the inertias).
     ///
     /// Evaluated for a short dependency chain (the RK4 stages form one chain, so its latency,
     /// not the operation count, sets the time): everything that does not depend on the spring
-    /// is summed while the lookup runs, and `tau_s` and `F_ax` each enter through one multiply
-    /// and one add. Motor 2's regularised sign `s = w2 / sqrt(w2^2 + eps^2)` enters as
-    /// `s^2 = w2^2 / (w2^2 + eps^2)` (no square root) and `(w2 X) / sqrt(..)`, so the square
-    /// root and the division are the only operations after `w2` that are not overlapped.
-    /// `COULOMB` (any of `c_rel`, `c1`, `c_l` nonzero) and `WALL` (a wall is set) select the
-    /// terms at compile time, so the loop tests neither per stage.
+    /// is summed while the lookup runs, and `tau_s` and `F_ax` enter through few operations.
+    /// The regularised signs `s = w / sqrt(w^2 + eps^2)` enter as `s^2 = w^2 / (w^2 + eps^2)` (no
+    /// square root) and `(w X) / sqrt(..)`. `COULOMB` (`c_rel`, `c1` or `c_l` nonzero) and `WALL`
+    /// (a wall is set) select the terms at compile time, so the loop tests neither per stage.
     #[inline(always)]
     fn accel<F: SpringFn, const COULOMB: bool, const WALL: bool>(
         &self,
@@ -488,43 +585,66 @@ impl Params {
         r: &Coords,
         v: &Coords,
         held: &Held,
-    ) -> (Coords, bool) {
+        (u, g): ([f64; 2], [f64; 2]),
+    ) -> (Coords, bool, [f64; 2]) {
         let p = self;
         let w = v.ml;
+        let w2 = v.m2;
         let q = r.ml[1] - r.ml[0] * p.inv_n;
         let qd = w[1] - w[0] * p.inv_n;
         let x = p.eta * r.m2;
         let (tau_s, f_ax, in_range) = spring.at(cur, x, q);
         // The coupling torque without the spring: relative damping, stop, relative friction.
         let mut tau_c = p.b_rel * qd + p.deflection_stop(q, qd);
-        // One flag for the three Coulomb terms (off for the prototype); a zero coefficient
-        // among them gives an exact zero, the same result as skipping its term.
         if COULOMB {
-            tau_c += p.c_rel * sgn(qd, p.eps2);
+            tau_c += p.c_rel * sgn(qd, p.eps2_l);
         }
-        // [a_m1, a_l] = ([kt1 i1, -tau_l] - [b1, b_l] w + [+1/N, -1] tau_c + [0, wall]) / J.
-        let mut base: [f64; 2] =
-            core::array::from_fn(|l| held.ml[l] - p.bij[l] * w[l] + p.gij[l] * tau_c);
+        // The motor torques within what the drivers' voltage can push against the back-EMF.
+        let m1 = u[0]
+            .max(-p.volt_a[0] - p.volt_b[0] * w[0])
+            .min(p.volt_a[0] - p.volt_b[0] * w[0]);
+        let m2 = u[1]
+            .max(-p.volt_a[1] - p.volt_b[1] * w2)
+            .min(p.volt_a[1] - p.volt_b[1] * w2);
+        // Motor 1's regularised sign (gear loss, motor Coulomb friction); its square by a
+        // division beside the square root, not after it.
+        let w1sq = w[0] * w[0];
+        let d1 = w1sq + p.eps2;
+        let s1 = w[0] / sqrt(d1);
+        let s1sq = w1sq / d1;
+        // [a_m1, a_l] without the transmitted torque T = tau_c + tau_s:
+        // ([-tau_m1^dis, -tau_l] + [kt1 i1, 0] - [b1, b_l] w - [c1 s1, 0] + [0, wall]) / J.
+        let mut base: [f64; 2] = [
+            held.ml[0] + (m1 - g[0]) - p.bij[0] * w[0],
+            held.ml[1] - p.bij[1] * w[1],
+        ];
         if WALL {
             base[1] += p.wall(r.ml[1], w[1]) * p.ij[1];
         }
         if COULOMB {
-            base = core::array::from_fn(|l| base[l] - p.cij[l] * sgn(w[l], p.eps2));
+            base = [
+                base[0] - p.cij[0] * s1,
+                base[1] - p.cij[1] * sgn(w[1], p.eps2_l),
+            ];
         }
-        let ml = [base[0] + p.gij[0] * tau_s, base[1] + p.gij[1] * tau_s];
-        // Motor 2: kt2 i2 - b2 w2 + eta F_ax + eta F_stop - (c2 + eta F_ax c_screw(s)) s, over
-        // J_m2, with the screw friction c_screw = c_mid + c_half s ((1/eff - 1) eta F when the
-        // motor drives the rollers against the leaves, w2 < 0; (1 - eff_b) eta F when the leaves
-        // back-drive it; blended by the same regularised sign).
-        let w2 = v.m2;
+        // Motor 1 receives T / N less the gear's loss (g_mid |T| s1 + g_half T s1^2) / N: over
+        // J~_m1, `P T - M |T|` with P and M known before the lookup returns.
+        let pm = p.gij[0] * (1.0 - p.g_half * s1sq);
+        let mm = p.gij[0] * p.g_mid * s1;
+        let t = tau_c + tau_s;
+        let ml = [base[0] + pm * t - mm * t.abs(), base[1] + p.gij[1] * t];
+        // Motor 2: kt2 i2 - tau_m2^dis - b2 w2 + eta F_ax + eta F_stop - (c2 + eta F_ax
+        // c_screw(s)) s, over J_m2, with the screw friction c_screw = c_mid + c_half s ((1/eff -
+        // 1) eta F when the motor drives the rollers against the leaves, w2 < 0; (1 - eff_b)
+        // eta F when the leaves back-drive it; blended by the same regularised sign).
         let w2sq = w2 * w2;
         let d = w2sq + p.eps2;
         let fe = f_ax * p.etaij2;
-        let rest = held.m2 - p.b2ij * w2 + p.etaij2 * p.roller_stop(x, p.eta * w2);
+        let rest = held.m2 + (m2 - g[1]) - p.b2ij * w2 + p.etaij2 * p.roller_stop(x, p.eta * w2);
         let even = rest + fe - (fe * p.c_half) * (w2sq / d);
         let odd = w2 * (p.c2ij + fe * p.c_mid);
         let a2 = even - odd / sqrt(d);
-        (Coords { ml, m2: a2 }, in_range)
+        (Coords { ml, m2: a2 }, in_range, [m1, m2])
     }
 
     /// Torque of the deflection stop (signed like `tau_s`).
@@ -567,7 +687,26 @@ impl Params {
 /// Per-motor driver state: the I^2t estimate.
 #[derive(Clone, Copy, Debug, Default)]
 struct Driver {
+    /// First-order estimate of `i^2`, A^2.
     heat: f64,
+    /// The motor current at the end of the last tick, A.
+    current: f64,
+}
+
+/// Per-motor constants of the driver and the energy bookkeeping.
+#[derive(Clone, Copy, Debug)]
+struct Drive {
+    /// `kt / J` (J: `J~_m1` or `J_m2`), rad/s^2 per A.
+    kt_j: f64,
+    /// The inertia `J`, kg m^2.
+    j: f64,
+    /// Terminal resistance `R`, Ohm.
+    r: f64,
+    /// `k_e / kt` (back-EMF constant over torque constant, 1 for an ideal motor).
+    ke_kt: f64,
+    /// Back-EMF constant `1 / k_n`, V s/rad, and the largest terminal voltage, V.
+    ke: f64,
+    v_max: f64,
 }
 
 /// The simulated actuator. Set up with [`Plant::new`], then advance with [`Plant::step`].
@@ -577,8 +716,13 @@ pub struct Plant<'a> {
     spring: Spring<'a>,
     opts: PlantOptions,
     limits: [(f64, f64, f64); 2],
-    /// Terminal resistances of motors 1 and 2 (config), Ohm: copper loss in the electrical energy.
-    resistance: [f64; 2],
+    /// The two drivers' and motors' constants.
+    drive: [Drive; 2],
+    /// The current loops' decay over one substep and over half of one: `exp(-h / tau)`,
+    /// `exp(-h / (2 tau))` (0 and 0 for the current-source model: the set-point flows at once).
+    decay: [[f64; 2]; 2],
+    /// The current loops' time constants `1 / (2 pi f_c)`, s (0 for the current-source model).
+    tau: [f64; 2],
     heat_gain: f64,
     state: State,
     /// The map cell of the last lookup (a cache for the next tick's first stage).
@@ -608,6 +752,18 @@ impl<'a> Plant<'a> {
         check("plant.dt", dt, 1e-6, 1.0)?;
         check("plant.substeps", substeps as f64, 1.0, 10_000.0)?;
         check("plant.friction_speed", opts.friction_speed, 1e-9, 1e3)?;
+        check(
+            "plant.link_friction_speed",
+            opts.link_friction_speed,
+            1e-9,
+            1e3,
+        )?;
+        let electrical = opts.motor_model == MotorModel::Electrical;
+        if electrical {
+            // The voltage limit needs a winding resistance (the stall current V / R).
+            check("motor1.resistance", config.motor1.resistance, 1e-6, 1e3)?;
+            check("motor2.resistance", config.motor2.resistance, 1e-6, 1e3)?;
+        }
         check(
             "plant.deflection_stop_stiffness",
             opts.deflection_stop_stiffness,
@@ -668,14 +824,46 @@ impl<'a> Plant<'a> {
         let c_fwd = 1.0 / c.ball_screw.efficiency - 1.0;
         let c_back = 1.0 - c.ball_screw.backdrive_efficiency;
         let (c_mid, c_half) = (0.5 * (c_back + c_fwd), 0.5 * (c_back - c_fwd));
+        let g_fwd = 1.0 / c.gear.efficiency - 1.0;
+        let g_back = 1.0 - c.gear.backdrive_efficiency;
+        let drive = [(&c.motor1, j1), (&c.motor2, c.motor2.inertia)].map(|(m, j)| Drive {
+            kt_j: m.torque_constant / j,
+            j,
+            r: m.resistance,
+            ke_kt: m.back_emf_constant() / m.torque_constant,
+            ke: m.back_emf_constant(),
+            v_max: m.max_voltage(),
+        });
+        // The voltage limit in acceleration units (see `Params::volt_a`).
+        let volt = |d: &Drive| {
+            if electrical {
+                (d.kt_j * d.v_max / d.r, d.kt_j * d.ke / d.r)
+            } else {
+                (f64::INFINITY, 0.0)
+            }
+        };
+        let (va, vb) = (volt(&drive[0]), volt(&drive[1]));
+        let h = dt / substeps as f64;
+        let tau = [&c.motor1, &c.motor2].map(|m| {
+            if electrical {
+                1.0 / (2.0 * core::f64::consts::PI * m.current_bandwidth)
+            } else {
+                0.0
+            }
+        });
+        let decay = tau.map(|t| {
+            if t > 0.0 {
+                [exp(-h / t), exp(-0.5 * h / t)]
+            } else {
+                [0.0, 0.0]
+            }
+        });
         let p = Params {
             n,
             inv_n: 1.0 / n,
             j1,
-            kt1: c.motor1.torque_constant,
             jl: c.link.inertia,
             j2: c.motor2.inertia,
-            kt2: c.motor2.torque_constant,
             ij,
             ij2,
             bij: [b1 * ij[0], c.link.viscous * ij[1]],
@@ -692,6 +880,10 @@ impl<'a> Plant<'a> {
             eta: c.eta(),
             c_mid,
             c_half,
+            g_mid: 0.5 * (g_back + g_fwd),
+            g_half: 0.5 * (g_back - g_fwd),
+            volt_a: [va.0, vb.0],
+            volt_b: [va.1, vb.1],
             coulomb: c.vsam.relative_friction != 0.0
                 || c.motor1.coulomb != 0.0
                 || c.link.coulomb != 0.0,
@@ -700,6 +892,7 @@ impl<'a> Plant<'a> {
             k_roll: opts.roller_stop_stiffness,
             d_roll: opts.roller_stop_damping,
             eps2: opts.friction_speed * opts.friction_speed,
+            eps2_l: opts.link_friction_speed * opts.link_friction_speed,
             wall,
         };
         let m = |m: &crate::config::Motor| (m.current_peak, m.current_continuous, m.max_speed);
@@ -708,14 +901,16 @@ impl<'a> Plant<'a> {
             spring,
             opts: *opts,
             limits: [m(&c.motor1), m(&c.motor2)],
-            resistance: [c.motor1.resistance, c.motor2.resistance],
+            drive,
+            decay,
+            tau,
             heat_gain: 1.0 - exp(-dt / opts.thermal_time_constant),
             state: State::at_rest(config, 0.0, 0.0, c.rollers.max),
             cursor: Cursor::default(),
             drivers: [Driver::default(); 2],
             energy: EnergyAccount::default(),
             dt,
-            h: dt / substeps as f64,
+            h,
             substeps,
             tick: 0,
         })
@@ -789,9 +984,11 @@ impl<'a> Plant<'a> {
         self.spring.zero_stiffness(x_r)
     }
 
-    /// The driver: clamp the commanded currents, update the I^2t estimates.
+    /// The drivers' current limits: the set-points after the peak / continuous (I^2t) limit and
+    /// the optional speed derate. The I^2t estimates are updated after the tick, from the
+    /// currents that flowed.
     #[inline]
-    fn drive(&mut self, cmd: [f64; 2], faults: &mut Faults) -> [f64; 2] {
+    fn limit(&self, cmd: [f64; 2], faults: &mut Faults) -> [f64; 2] {
         let speeds = [self.state.w_m1, self.state.w_m2];
         let mut out = [0.0; 2];
         for m in 0..2 {
@@ -829,48 +1026,111 @@ impl<'a> Plant<'a> {
                 Faults::CURRENT_LIMIT_M2
             };
             faults.set_if(flag, i != i_cmd);
-            self.drivers[m].heat += (i * i - self.drivers[m].heat) * self.heat_gain;
             out[m] = i;
         }
         out
     }
 
     /// Advance one control tick with the commanded currents `[motor 1, motor 2]` (A) and the
-    /// paper's external load torque `tau_l` on the link (Nm), both held over the tick.
+    /// paper's external load torque `tau_l` on the link (Nm), both held over the tick; no
+    /// disturbance torques (see [`Plant::step_with`]).
     pub fn step(&mut self, current_cmd: [f64; 2], tau_l: f64) -> StepReport {
+        self.step_with(
+            current_cmd,
+            &Inputs {
+                load: tau_l,
+                ..Inputs::default()
+            },
+        )
+    }
+
+    /// Advance one control tick with the commanded currents `[motor 1, motor 2]` (A) and the
+    /// load and disturbance torques `inputs` (Nm), all held over the tick. A non-finite
+    /// command or input counts as 0.
+    pub fn step_with(&mut self, current_cmd: [f64; 2], inputs: &Inputs) -> StepReport {
         let mut faults = Faults::NONE;
-        let i = self.drive(current_cmd, &mut faults);
-        let u = [self.p.kt1 * i[0], self.p.kt2 * i[1]];
-        let tau_l = if tau_l.is_finite() { tau_l } else { 0.0 };
+        let set = self.limit(current_cmd, &mut faults);
+        let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
+        let tau_l = finite(inputs.load);
+        let (d1, d2) = (
+            finite(inputs.motor1_disturbance),
+            finite(inputs.motor2_disturbance),
+        );
+        let electrical = self.opts.motor_model == MotorModel::Electrical;
+        // The current loops start from the currents at the end of the last tick (the ideal
+        // driver has no transient).
+        let start_current = [0, 1].map(|m| {
+            if electrical {
+                self.drivers[m].current
+            } else {
+                set[m]
+            }
+        });
         let start = self.state;
         let p = &self.p;
+        let dr = &self.drive;
         let held = Held {
-            ml: [u[0] * p.ij[0], -tau_l * p.ij[1]],
-            m2: u[1] * p.ij2,
+            ml: [-d1 * p.ij[0], -tau_l * p.ij[1]],
+            m2: -d2 * p.ij2,
+            set: [dr[0].kt_j * set[0], dr[1].kt_j * set[1]],
+            transient: [
+                dr[0].kt_j * (start_current[0] - set[0]),
+                dr[1].kt_j * (start_current[1] - set[1]),
+            ],
         };
         let (r, v) = start.split();
         // One integration loop per spring evaluator and set of terms: the map's loop holds no
         // other model's code, and none tests the options per stage.
         let flags = (p.coulomb, p.wall.is_some());
         let mut cur = self.cursor;
-        let (r, v, in_range) = match self.spring {
+        let out = match self.spring {
             Spring::Map(ref m) => self.integrate_with(r, v, &held, m, &mut cur, flags),
             ref other => self.integrate_with(r, v, &held, other, &mut cur, flags),
         };
         self.cursor = cur;
-        self.state = State::join(r, v);
-        faults.set_if(Faults::MAP_OUT_OF_RANGE, !in_range);
+        self.state = State::join(out.r, out.v);
+        faults.set_if(Faults::MAP_OUT_OF_RANGE, !out.in_range);
+        faults.set_if(Faults::VOLTAGE_LIMIT_M1, out.clipped[0]);
+        faults.set_if(Faults::VOLTAGE_LIMIT_M2, out.clipped[1]);
+        let speeds_end = [self.state.w_m1, self.state.w_m2];
+        let mut mean = [0.0; 2];
+        let mut end = [0.0; 2];
         let e = &mut self.energy;
-        let dq1 = self.state.q_m1 - start.q_m1;
-        let dq2 = self.state.q_m2 - start.q_m2;
-        e.motor1_mechanical += u[0] * dq1;
-        e.motor1_electrical += u[0] * dq1 + self.resistance[0] * i[0] * i[0] * self.dt;
-        e.motor2_mechanical += u[1] * dq2;
-        e.motor2_electrical += u[1] * dq2 + self.resistance[1] * i[1] * i[1] * self.dt;
+        for m in 0..2 {
+            let d = &self.drive[m];
+            // The quadratures of the motor torque over J (charge), its square (copper loss,
+            // I^2t) and its power: currents `J a / kt`, work `J a w`.
+            let charge = out.sums[m][0] / d.kt_j;
+            let square = out.sums[m][1] / (d.kt_j * d.kt_j);
+            let work = d.j * out.sums[m][2];
+            mean[m] = charge / self.dt;
+            let copper = d.r * square;
+            if m == 0 {
+                e.motor1_mechanical += work;
+                e.motor1_electrical += work * d.ke_kt + copper;
+            } else {
+                e.motor2_mechanical += work;
+                e.motor2_electrical += work * d.ke_kt + copper;
+            }
+            let drv = &mut self.drivers[m];
+            drv.heat += (square / self.dt - drv.heat) * self.heat_gain;
+            end[m] = if electrical {
+                // The loop's response at the end of the tick, within the voltage limit there.
+                let i = set[m] + (start_current[m] - set[m]) * out.decay_end[m];
+                let lim = d.v_max / d.r;
+                let emf = d.ke * speeds_end[m] / d.r;
+                i.clamp(-lim - emf, lim - emf)
+            } else {
+                set[m]
+            };
+            drv.current = end[m];
+        }
         e.load -= tau_l * (self.state.q_l - start.q_l);
         self.tick += 1;
         StepReport {
-            currents: i,
+            currents: set,
+            mean_currents: mean,
+            end_currents: end,
             faults,
         }
     }
@@ -885,7 +1145,7 @@ impl<'a> Plant<'a> {
         spring: &F,
         cur: &mut Cursor,
         flags: (bool, bool),
-    ) -> (Coords, Coords, bool) {
+    ) -> Integrated {
         match flags {
             (false, false) => self.integrate::<F, false, false>(r, v, held, spring, cur),
             (false, true) => self.integrate::<F, false, true>(r, v, held, spring, cur),
@@ -895,7 +1155,8 @@ impl<'a> Plant<'a> {
     }
 
     /// `substeps` classical RK4 steps of `h` from positions `r` and speeds `v` with the held
-    /// inputs; also whether the spring stayed inside the map at every stage.
+    /// inputs; also whether the spring stayed inside the map at every stage, whether a
+    /// driver's voltage limit acted, and the quadratures of the motor torques.
     ///
     /// Eq. 1 is second order (`r' = v`, `v' = a(r, v)`), so classical RK4 on `(r, v)` is
     /// written in its equivalent Nystrom form: with `hh = h / 2`, the stages are at
@@ -904,6 +1165,12 @@ impl<'a> Plant<'a> {
     /// `v + h/6 (a1 + 2 a2 + 2 a3 + a4)`: the same method (the position stages substitute
     /// the speed stages), but each position stage is one multiply-add after the previous
     /// acceleration instead of two, on the chain that limits the loop.
+    ///
+    /// The current loops' responses are exact functions of time over the tick (the set-point
+    /// is held): at each stage the motor torque is `set + transient exp(-t / tau)`, the
+    /// exponential stepped by the substep's and half-substep's decays, then limited by the
+    /// driver's voltage at the stage's speed. The motor torques' quadratures (charge, square,
+    /// power) use the RK4 weights, off the dependency chain.
     #[inline(always)]
     fn integrate<F: SpringFn, const COULOMB: bool, const WALL: bool>(
         &self,
@@ -912,30 +1179,97 @@ impl<'a> Plant<'a> {
         held: &Held,
         spring: &F,
         cur: &mut Cursor,
-    ) -> (Coords, Coords, bool) {
+    ) -> Integrated {
         let p = &self.p;
         let h = self.h;
         let hh = 0.5 * h;
         let h6 = h / 6.0;
         let (hh2, hhh, hh6) = (hh * hh, h * hh, h * h6);
         let mut in_range = true;
+        let mut clipped = [false; 2];
+        // Motor m's torque quadratures over the tick: [sum w a, sum w a^2, sum w a v] h / 6.
+        let mut sums = [[0.0; 3]; 2];
+        let mut decay = [1.0, 1.0];
+        let tau = self.tau;
+        let tr = held.transient;
+        // The current loops' transients `g(t) = tr exp(-t / tau)` (over J) are known functions of
+        // time over the tick, and far faster than the substep (tau ~ 50 us): RK4 integrates the
+        // motor coordinates without them, `z = w - G(t)`, `rho = q - P(t)` with `G' = g`, `P' = G`
+        // in closed form, and evaluates the right-hand side at the true state `rho + P`, `z + G`
+        // (the same system, exactly; smooth in the new variables unless a voltage limit acts).
+        let trt = [tr[0] * tau[0], tr[1] * tau[1]];
+        let transient = |t: f64, e: [f64; 2]| -> Transient {
+            let om = [1.0 - e[0], 1.0 - e[1]];
+            Transient {
+                g: [tr[0] * e[0], tr[1] * e[1]],
+                gv: [trt[0] * om[0], trt[1] * om[1]],
+                gp: [trt[0] * (t - tau[0] * om[0]), trt[1] * (t - tau[1] * om[1])],
+            }
+        };
+        let [dec1, dec2] = self.decay;
+        let mut t0 = 0.0;
         for _ in 0..self.substeps {
-            let (a1, r1) = p.accel::<F, COULOMB, WALL>(spring, cur, &r, &v, held);
+            let (x0, x1, x2) = (
+                transient(t0, decay),
+                transient(t0 + hh, [decay[0] * dec1[1], decay[1] * dec2[1]]),
+                transient(t0 + h, [decay[0] * dec1[0], decay[1] * dec2[0]]),
+            );
+            // The motor torques before the voltage limit at the three stage times.
+            let u = [x0, x1, x2].map(|x| [held.set[0] + x.g[0], held.set[1] + x.g[1]]);
+            // The stages at the true state: the shifts are added where they do not lengthen the
+            // chain (`(v + G) + hh a` rather than `(v + hh a) + G`).
+            let (rs1, vs1) = (r.shift(x0.gp), v.shift(x0.gv));
+            let (a1, r1, m1) =
+                p.accel::<F, COULOMB, WALL>(spring, cur, &rs1, &vs1, held, (u[0], x0.g));
             let r2 = r.axpy(hh, v);
-            let (a2, r2_in) = p.accel::<F, COULOMB, WALL>(spring, cur, &r2, &v.axpy(hh, a1), held);
-            let r3 = r2.axpy(hh2, a1);
+            let (rs2, vh) = (r2.shift(x1.gp), v.shift(x1.gv));
+            let vs2 = vh.axpy(hh, a1);
+            let (a2, r2_in, m2) =
+                p.accel::<F, COULOMB, WALL>(spring, cur, &rs2, &vs2, held, (u[1], x1.g));
+            let rs3 = rs2.axpy(hh2, a1);
             // The weighted sums as the stages come (the same additions in the same order).
             let (sum_r, sum_v) = (a1.add(a2), a1.axpy(2.0, a2));
-            let (a3, r3_in) = p.accel::<F, COULOMB, WALL>(spring, cur, &r3, &v.axpy(hh, a2), held);
+            let vs3 = vh.axpy(hh, a2);
+            let (a3, r3_in, m3) =
+                p.accel::<F, COULOMB, WALL>(spring, cur, &rs3, &vs3, held, (u[1], x1.g));
             let r4 = r.axpy(h, v);
-            let r4s = r4.axpy(hhh, a2);
+            let rs4 = r4.shift(x2.gp).axpy(hhh, a2);
             let (sum_r, sum_v) = (sum_r.add(a3), sum_v.axpy(2.0, a3));
-            let (a4, r4_in) = p.accel::<F, COULOMB, WALL>(spring, cur, &r4s, &v.axpy(h, a3), held);
+            let vs4 = v.shift(x2.gv).axpy(h, a3);
+            let (a4, r4_in, m4) =
+                p.accel::<F, COULOMB, WALL>(spring, cur, &rs4, &vs4, held, (u[2], x2.g));
+            // Quadratures of the motor torques (weights 1, 2, 2, 1), off the chain.
+            let w = [
+                [vs1.ml[0], vs2.ml[0], vs3.ml[0], vs4.ml[0]],
+                [vs1.m2, vs2.m2, vs3.m2, vs4.m2],
+            ];
+            for m in 0..2 {
+                let a = [m1[m], m2[m], m3[m], m4[m]];
+                let w = w[m];
+                clipped[m] |=
+                    (a[0] != u[0][m]) | (a[1] != u[1][m]) | (a[2] != u[1][m]) | (a[3] != u[2][m]);
+                let (mid, mid2) = (a[1] + a[2], a[1] * a[1] + a[2] * a[2]);
+                let s = &mut sums[m];
+                s[0] += h6 * (a[0] + 2.0 * mid + a[3]);
+                s[1] += h6 * (a[0] * a[0] + 2.0 * mid2 + a[3] * a[3]);
+                s[2] += h6 * (a[0] * w[0] + 2.0 * (a[1] * w[1] + a[2] * w[2]) + a[3] * w[3]);
+            }
             r = r4.axpy(hh6, sum_r);
             v = v.axpy(h6, sum_v.add(a4));
             in_range &= r1 & r2_in & r3_in & r4_in;
+            decay = [decay[0] * dec1[0], decay[1] * dec2[0]];
+            t0 += h;
         }
-        (r, v, in_range)
+        // Back to the true positions and speeds at the end of the tick.
+        let end = transient(t0, decay);
+        Integrated {
+            r: r.shift(end.gp),
+            v: v.shift(end.gv),
+            in_range,
+            clipped,
+            sums,
+            decay_end: decay,
+        }
     }
 
     /// Everything derived from the current state (spring, stops, energies, faults).
@@ -1001,6 +1335,8 @@ mod tests {
         c.motor2.viscous = 0.0;
         c.ball_screw.efficiency = 1.0;
         c.ball_screw.backdrive_efficiency = 1.0;
+        c.gear.efficiency = 1.0;
+        c.gear.backdrive_efficiency = 1.0;
         c
     }
 
@@ -1052,9 +1388,12 @@ mod tests {
     #[test]
     fn driver_clamps_to_peak_then_continuous() {
         let cfg = ActuatorConfig::paper_prototype();
+        // The ideal driver: the I^2t logic on its own (an electrical motor's back-EMF would cut
+        // the current as the motor speeds up).
         let opts = PlantOptions {
             spring: SpringModel::Linear { stiffness: 100.0 },
             thermal_time_constant: 1.0,
+            motor_model: MotorModel::CurrentSource,
             ..PlantOptions::default()
         };
         let mut p = Plant::new(&cfg, None, &opts, None, 1e-3, 1).unwrap();

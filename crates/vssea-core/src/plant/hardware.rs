@@ -19,7 +19,7 @@
 use crate::control::profile::Profile;
 use crate::control::Commands;
 use crate::link::protocol::DeviceStatus;
-use crate::plant::dynamics::{Plant, StepReport};
+use crate::plant::dynamics::{Inputs, Plant, StepReport};
 use crate::plant::sensors::{SensorModel, Sensors};
 use core::fmt;
 
@@ -32,14 +32,17 @@ pub trait Hardware {
 }
 
 /// The plant and its sensors behind the [`Hardware`] trait, with the external load torque
-/// `tau_l` (Nm, Eq. 1's link load) as a time profile evaluated once per tick.
+/// `tau_l` (Nm, Eq. 1's link load) and Eq. 1's motor disturbances `tau_m1^dis`, `tau_m2^dis`
+/// (Nm, [`SimulatedHardware::with_disturbances`]) as time profiles evaluated once per tick.
 #[derive(Clone, Debug)]
 pub struct SimulatedHardware<'a> {
     plant: Plant<'a>,
     sensors: SensorModel,
     load: Profile<'a>,
+    disturbances: [Profile<'a>; 2],
     last: StepReport,
     last_load: f64,
+    last_disturbances: [f64; 2],
     encoder_offset: [i64; 3],
     enabled: bool,
     stopped: bool,
@@ -52,8 +55,10 @@ impl<'a> SimulatedHardware<'a> {
             plant,
             sensors,
             load,
+            disturbances: [Profile::Constant(0.0); 2],
             last: StepReport::default(),
             last_load: 0.0,
+            last_disturbances: [0.0; 2],
             encoder_offset: [0; 3],
             enabled: false,
             stopped: false,
@@ -67,6 +72,13 @@ impl<'a> SimulatedHardware<'a> {
     /// Default zero.
     pub fn with_encoder_offset(mut self, offset: [i64; 3]) -> Self {
         self.encoder_offset = offset;
+        self
+    }
+
+    /// Eq. 1's disturbance torques `[tau_m1^dis, tau_m2^dis]` as profiles (Nm at the motor
+    /// shafts; they enter Eq. 1 as `-tau^dis`). Default zero.
+    pub fn with_disturbances(mut self, disturbances: [Profile<'a>; 2]) -> Self {
+        self.disturbances = disturbances;
         self
     }
 
@@ -90,6 +102,11 @@ impl<'a> SimulatedHardware<'a> {
         self.last_load
     }
 
+    /// The disturbance torques `[tau_m1^dis, tau_m2^dis]` applied by the last `write()`, Nm.
+    pub fn last_disturbances(&self) -> [f64; 2] {
+        self.last_disturbances
+    }
+
     /// The load torque at the current tick, Nm.
     #[inline]
     pub fn load_now(&self) -> f64 {
@@ -100,9 +117,11 @@ impl<'a> SimulatedHardware<'a> {
 impl Hardware for SimulatedHardware<'_> {
     #[inline]
     fn read(&mut self) -> Sensors {
-        let mut s = self
-            .sensors
-            .sample(self.plant.tick(), self.plant.state(), self.last.currents);
+        let mut s = self.sensors.sample(
+            self.plant.tick(),
+            self.plant.state(),
+            self.last.end_currents,
+        );
         for (c, o) in s.counts.iter_mut().zip(self.encoder_offset) {
             *c = c.wrapping_add(o);
         }
@@ -113,7 +132,16 @@ impl Hardware for SimulatedHardware<'_> {
     fn write(&mut self, commands: &Commands) {
         let load = self.load_now();
         self.last_load = load;
-        self.last = self.plant.step([commands.i_m1, commands.i_m2], load);
+        let (tick, dt) = (self.plant.tick(), self.plant.dt());
+        let inputs = Inputs {
+            load,
+            motor1_disturbance: self.disturbances[0].at(tick, dt).value,
+            motor2_disturbance: self.disturbances[1].at(tick, dt).value,
+        };
+        self.last_disturbances = [inputs.motor1_disturbance, inputs.motor2_disturbance];
+        self.last = self
+            .plant
+            .step_with([commands.i_m1, commands.i_m2], &inputs);
     }
 }
 

@@ -56,6 +56,11 @@ pub struct Scenario<'a> {
     pub stiffness: Profile<'a>,
     /// External load torque `tau_l` on the link (Eq. 1), Nm.
     pub load: Profile<'a>,
+    /// Eq. 1's disturbance `tau_m1^dis` on motor 1, Nm at the motor shaft (enters as
+    /// `-tau_m1^dis`; `N` times it at the gear output).
+    pub motor1_disturbance: Profile<'a>,
+    /// Eq. 1's disturbance `tau_m2^dis` on motor 2, Nm (enters as `-tau_m2^dis`).
+    pub motor2_disturbance: Profile<'a>,
     /// Optional wall environment for force control.
     pub wall: Option<Wall>,
     /// Initial condition.
@@ -65,7 +70,7 @@ pub struct Scenario<'a> {
 impl Scenario<'_> {
     /// A scenario with the paper's gains for `mode` (see [`ControllerConfig::paper`]), 1 ms
     /// control with 10 RK4 substeps, default plant and sensor options, zero references, the
-    /// stiffest setting, no load and no wall.
+    /// stiffest setting, no load, no disturbances and no wall.
     pub fn new(config: &ActuatorConfig, mode: Mode, duration: f64) -> Self {
         Scenario {
             duration,
@@ -81,6 +86,8 @@ impl Scenario<'_> {
                     .unwrap_or(1.0),
             ),
             load: Profile::Constant(0.0),
+            motor1_disturbance: Profile::Constant(0.0),
+            motor2_disturbance: Profile::Constant(0.0),
             wall: None,
             initial: Initial::default(),
         }
@@ -148,10 +155,14 @@ channels! {
     Pid2P = "pid2_p", "Nm", "Motor-2 PID proportional term.";
     Pid2I = "pid2_i", "Nm", "Motor-2 PID integral term.";
     Pid2D = "pid2_d", "Nm", "Motor-2 PID derivative term.";
-    CurrentCmd1 = "i_m1_cmd", "A", "Motor-1 current set-point.";
-    Current1 = "i_m1", "A", "Motor-1 driver output current (after limits), applied over the tick.";
-    CurrentCmd2 = "i_m2_cmd", "A", "Motor-2 current set-point.";
-    Current2 = "i_m2", "A", "Motor-2 driver output current (after limits).";
+    CurrentCmd1 = "i_m1_cmd", "A", "Motor-1 current set-point of the controller.";
+    CurrentRef1 = "i_m1_ref", "A", "Motor-1 current-loop reference: the set-point after the driver's current limits, held over the tick.";
+    Current1 = "i_m1", "A", "Motor-1 current the driver pushed, averaged over the tick (charge / dt).";
+    CurrentCmd2 = "i_m2_cmd", "A", "Motor-2 current set-point of the controller.";
+    CurrentRef2 = "i_m2_ref", "A", "Motor-2 current-loop reference after the driver's limits.";
+    Current2 = "i_m2", "A", "Motor-2 current averaged over the tick.";
+    BackEmf1 = "emf_m1", "V", "Motor-1 back-EMF `w_m1 / k_n` at `t_k`.";
+    BackEmf2 = "emf_m2", "V", "Motor-2 back-EMF `w_m2 / k_n` at `t_k`.";
     MeasCurrent1 = "meas_i_m1", "A", "Measured motor-1 current (last tick's output, with noise).";
     MeasCurrent2 = "meas_i_m2", "A", "Measured motor-2 current.";
     SpringTorque = "tau_s", "Nm", "Spring torque `tau_s(q)` (on the link as `-tau_s`).";
@@ -160,6 +171,8 @@ channels! {
     AxialForce = "axial_force", "N", "Axial force of the leaves on the rollers (toward the free end).";
     HoldTorque = "tau_s_dis", "Nm", "Torque motor 2 needs to hold the rollers, `-eta F_ax` (Eq. 1's `tau_s^dis`).";
     Load = "tau_l", "Nm", "External load torque on the link.";
+    Disturbance1 = "tau_m1_dis", "Nm", "Eq. 1's disturbance `tau_m1^dis` on motor 1 (motor shaft).";
+    Disturbance2 = "tau_m2_dis", "Nm", "Eq. 1's disturbance `tau_m2^dis` on motor 2.";
     WallTorque = "tau_wall", "Nm", "Torque of the wall on the link.";
     StopTorque = "tau_stop", "Nm", "Torque of the deflection hard stop (acts like `tau_s`).";
     KineticEnergy = "kinetic_energy", "J", "Kinetic energy of motor 1 (with the gear), link and motor 2.";
@@ -191,17 +204,25 @@ pub(crate) fn setup<'a>(
     config: &ActuatorConfig,
     map: Option<MapView<'a>>,
     sc: &Scenario<'a>,
-) -> Result<(SimulatedHardware<'a>, ActuatorController), SetupError> {
+) -> Result<(SimulatedHardware<'a>, ActuatorController<'a>), SetupError> {
     check("scenario.duration", sc.duration, 0.0, 1e7)?;
     check("scenario.dt", sc.dt, 1e-6, 1.0)?;
     sc.reference.validate("scenario.reference")?;
     sc.stiffness.validate("scenario.stiffness")?;
     sc.load.validate("scenario.load")?;
+    sc.motor1_disturbance
+        .validate("scenario.motor1_disturbance")?;
+    sc.motor2_disturbance
+        .validate("scenario.motor2_disturbance")?;
     check("scenario.initial.gear", sc.initial.gear, -1e9, 1e9)?;
     check("scenario.initial.link", sc.initial.link, -1e9, 1e9)?;
     let mut plant = Plant::new(config, map, &sc.plant, sc.wall, sc.dt, sc.substeps)?;
     let sensors = SensorModel::new(config, &sc.sensors, sc.dt)?;
-    let ctl = ActuatorController::new(config, &sc.controller, sc.dt)?;
+    let mut ctl = ActuatorController::new(config, &sc.controller, sc.dt)?;
+    if let Some(m) = map {
+        // The stiffness-at-deflection loop inverts the plant's own map.
+        ctl = ctl.with_map(m);
+    }
     let x0 = match sc.initial.roller {
         Some(x) => check(
             "scenario.initial.roller",
@@ -212,6 +233,11 @@ pub(crate) fn setup<'a>(
         None => match sc.controller.motor2_mode {
             Motor2Mode::Off => config.rollers.max,
             Motor2Mode::Stiffness => ctl.roller_for_stiffness(sc.stiffness.at(0, sc.dt)).value,
+            Motor2Mode::StiffnessAtDeflection => {
+                let q0 = sc.initial.link - sc.initial.gear;
+                ctl.roller_for_stiffness_at(sc.stiffness.at(0, sc.dt), q0, None)
+                    .value
+            }
             Motor2Mode::Roller => sc.stiffness.at(0, sc.dt).value.clamp(
                 config.rollers.min + crate::control::ROLLER_MARGIN,
                 config.rollers.max - crate::control::ROLLER_MARGIN,
@@ -219,7 +245,9 @@ pub(crate) fn setup<'a>(
         },
     };
     plant.set_state(State::at_rest(config, sc.initial.gear, sc.initial.link, x0));
-    Ok((SimulatedHardware::new(plant, sensors, sc.load), ctl))
+    let hw = SimulatedHardware::new(plant, sensors, sc.load)
+        .with_disturbances([sc.motor1_disturbance, sc.motor2_disturbance]);
+    Ok((hw, ctl))
 }
 
 /// Run `scenario` on the actuator `config` and write every channel into `out`
@@ -242,6 +270,10 @@ pub fn run_into(
     }
     let (mut hw, mut ctl) = setup(config, map, scenario)?;
     let dt = scenario.dt;
+    let ke = [
+        config.motor1.back_emf_constant(),
+        config.motor2.back_emf_constant(),
+    ];
     let mut all = Faults::NONE;
     for k in 0..n {
         let snap = hw.plant().snapshot();
@@ -291,8 +323,12 @@ pub fn run_into(
             rep.motor2.d,
             cmd.i_m1,
             step.currents[0],
+            step.mean_currents[0],
             cmd.i_m2,
             step.currents[1],
+            step.mean_currents[1],
+            st.w_m1 * ke[0],
+            st.w_m2 * ke[1],
             s.i_m1,
             s.i_m2,
             snap.spring.torque,
@@ -301,6 +337,8 @@ pub fn run_into(
             snap.spring.axial_force,
             snap.motor2_hold_torque,
             hw.last_load(),
+            hw.last_disturbances()[0],
+            hw.last_disturbances()[1],
             snap.wall_torque,
             snap.stop_torque,
             snap.kinetic_energy,

@@ -15,7 +15,7 @@
 //! field (`scenario.reference`, `pid.kp`, `wall.stiffness`, ...).
 //!
 //! ```
-//! # use vssea_core::{spec::ScenarioSpec, ActuatorConfig};
+//! # use vssea_core::{sim::spec::ScenarioSpec, ActuatorConfig};
 //! let text = r#"{"mode": "gear_position", "duration": 4.5, "spring": "sdm",
 //!                "reference": {"kind": "constant", "value": 1.5707963267948966},
 //!                "load": {"kind": "step", "time": 2.0, "after": 5.0}}"#;
@@ -29,7 +29,7 @@ use crate::config::ActuatorConfig;
 use crate::control::profile::Profile;
 use crate::control::{Derivative, Mode, Motor2Mode, PidConfig, PidGains};
 use crate::fault::{Faults, SetupError};
-use crate::plant::dynamics::{CurrentLimit, SpringModel, Wall, WallSide};
+use crate::plant::dynamics::{CurrentLimit, MotorModel, SpringModel, Wall, WallSide};
 use crate::sim::{Initial, Scenario};
 use core::fmt;
 use serde::de::{self, Deserializer, Visitor};
@@ -52,6 +52,8 @@ pub const FAULT_NAMES: &[(&str, Faults)] = &[
     ("unsafe_deflection", Faults::UNSAFE_DEFLECTION),
     ("control_saturated", Faults::CONTROL_SATURATED),
     ("wall_contact", Faults::WALL_CONTACT),
+    ("voltage_limit_m1", Faults::VOLTAGE_LIMIT_M1),
+    ("voltage_limit_m2", Faults::VOLTAGE_LIMIT_M2),
 ];
 
 /// The names of the faults in `faults`, in bit order.
@@ -118,6 +120,13 @@ pub struct ScenarioSpec {
     /// negatively), Nm. Default 0.
     #[serde(default)]
     pub load: Option<ProfileSpec>,
+    /// Eq. 1's disturbance `tau_m1^dis` on motor 1, Nm at the motor shaft (enters as
+    /// `-tau_m1^dis`). Default 0.
+    #[serde(default)]
+    pub motor1_disturbance: Option<ProfileSpec>,
+    /// Eq. 1's disturbance `tau_m2^dis` on motor 2, Nm (enters as `-tau_m2^dis`). Default 0.
+    #[serde(default)]
+    pub motor2_disturbance: Option<ProfileSpec>,
     /// Force-control environment (default none).
     #[serde(default)]
     pub wall: Option<WallSpec>,
@@ -162,6 +171,8 @@ pub enum Motor2ModeSpec {
     Stiffness,
     /// The reference is the roller position `x_r`, m.
     Roller,
+    /// The reference is the local stiffness at the measured deflection, Nm/rad.
+    StiffnessAtDeflection,
 }
 
 /// Derivative source of a PID ([`Derivative`]).
@@ -424,14 +435,31 @@ pub enum CurrentLimitSpec {
     PeakThenContinuous,
 }
 
+/// Driver and motor model ([`MotorModel`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MotorModelSpec {
+    /// An ideal current source.
+    CurrentSource,
+    /// The motor as an electrical machine behind its driver (the default).
+    Electrical,
+}
+
 /// Plant model options ([`PlantOptions`](crate::plant::dynamics::PlantOptions)); omitted fields keep
 /// their defaults.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSpec {
-    /// Regularisation speed of every Coulomb term, rad/s (default 1e-2).
+    /// Regularisation speed of the Coulomb-like terms on the motor shafts, rad/s at the motor
+    /// (default 1).
     #[serde(default, deserialize_with = "opt_num")]
     pub friction_speed: Option<f64>,
+    /// Regularisation speed of the link's and the relative friction, rad/s (default 0.1).
+    #[serde(default, deserialize_with = "opt_num")]
+    pub link_friction_speed: Option<f64>,
+    /// Driver and motor model (default `"electrical"`).
+    #[serde(default)]
+    pub motor_model: Option<MotorModelSpec>,
     /// Deflection hard-stop stiffness, Nm/rad (default 2e4).
     #[serde(default, deserialize_with = "opt_num")]
     pub deflection_stop_stiffness: Option<f64>,
@@ -473,6 +501,7 @@ impl From<Motor2ModeSpec> for Motor2Mode {
             Motor2ModeSpec::Off => Motor2Mode::Off,
             Motor2ModeSpec::Stiffness => Motor2Mode::Stiffness,
             Motor2ModeSpec::Roller => Motor2Mode::Roller,
+            Motor2ModeSpec::StiffnessAtDeflection => Motor2Mode::StiffnessAtDeflection,
         }
     }
 }
@@ -517,6 +546,15 @@ impl From<SpringSpec> for SpringModel {
             SpringSpec::Sdm => SpringModel::SmallDeflection,
             SpringSpec::SdmEq11 => SpringModel::SmallDeflectionEq11,
             SpringSpec::Linear(stiffness) => SpringModel::Linear { stiffness },
+        }
+    }
+}
+
+impl From<MotorModelSpec> for MotorModel {
+    fn from(m: MotorModelSpec) -> MotorModel {
+        match m {
+            MotorModelSpec::CurrentSource => MotorModel::CurrentSource,
+            MotorModelSpec::Electrical => MotorModel::Electrical,
         }
     }
 }
@@ -600,6 +638,12 @@ impl ScenarioSpec {
         if let Some(p) = &self.load {
             sc.load = p.profile();
         }
+        if let Some(p) = &self.motor1_disturbance {
+            sc.motor1_disturbance = p.profile();
+        }
+        if let Some(p) = &self.motor2_disturbance {
+            sc.motor2_disturbance = p.profile();
+        }
         sc.wall = self.wall.map(Wall::from);
         if let Some(i) = self.initial {
             sc.initial = Initial {
@@ -621,6 +665,10 @@ impl ScenarioSpec {
         if let Some(p) = self.plant {
             let o = &mut sc.plant;
             o.friction_speed = p.friction_speed.unwrap_or(o.friction_speed);
+            o.link_friction_speed = p.link_friction_speed.unwrap_or(o.link_friction_speed);
+            if let Some(m) = p.motor_model {
+                o.motor_model = m.into();
+            }
             o.deflection_stop_stiffness = p
                 .deflection_stop_stiffness
                 .unwrap_or(o.deflection_stop_stiffness);
@@ -734,7 +782,10 @@ mod tests {
             "initial": {"link": 0.2, "roller": 0.05},
             "spring": {"linear": 300},
             "sensors": {"velocity_cutoff": "inf", "seed": 18446744073709551615},
-            "plant": {"current_limit": "none", "friction_speed": 0.02, "speed_limit": true}
+            "motor1_disturbance": {"kind": "step", "time": 0.1, "after": 0.01},
+            "motor2_disturbance": {"kind": "constant", "value": -0.002},
+            "plant": {"current_limit": "none", "friction_speed": 0.02, "speed_limit": true,
+                      "link_friction_speed": 0.3, "motor_model": "current_source"}
         }"#;
         let spec = parse(text).unwrap();
         assert!(!spec.needs_map());
@@ -799,6 +850,17 @@ mod tests {
         assert_eq!(sc.plant.spring, SpringModel::Linear { stiffness: 300.0 });
         assert_eq!(sc.plant.current_limit, CurrentLimit::None);
         assert_eq!(sc.plant.friction_speed, 0.02);
+        assert_eq!(sc.plant.link_friction_speed, 0.3);
+        assert_eq!(sc.plant.motor_model, MotorModel::CurrentSource);
+        assert_eq!(
+            sc.motor1_disturbance,
+            Profile::Step {
+                time: 0.1,
+                before: 0.0,
+                after: 0.01
+            }
+        );
+        assert_eq!(sc.motor2_disturbance, Profile::Constant(-0.002));
         assert!(sc.plant.speed_limit);
         assert_eq!(sc.plant.thermal_time_constant, 170.0);
         assert_eq!(sc.sensors.velocity_cutoff, f64::INFINITY);

@@ -1,6 +1,7 @@
 //! The golden-hash scenario, shared by the determinism contract (`golden_hash.rs`) and the
 //! runner's bit-for-bit check against `sim::run_into` (`runner.rs`): sensor noise, both PIDs,
-//! a stiffness ramp and a load profile, on the small deflection spring (tests set the map).
+//! a stiffness ramp, a load profile and Eq. 1's motor disturbances, on the small deflection
+//! spring (tests set the map).
 
 use vssea_core::control::profile::Profile;
 use vssea_core::control::Mode;
@@ -31,6 +32,19 @@ pub fn busy_scenario(cfg: &ActuatorConfig, duration: f64) -> Scenario<'static> {
         frequency: 3.0,
         phase: 0.5,
         start: 0.1,
+        cycles: f64::INFINITY,
+    };
+    sc.motor1_disturbance = Profile::Step {
+        time: 0.2,
+        before: 0.0,
+        after: 0.02,
+    };
+    sc.motor2_disturbance = Profile::Sine {
+        offset: 0.0,
+        amplitude: 0.01,
+        frequency: 5.0,
+        phase: 0.0,
+        start: 0.0,
         cycles: f64::INFINITY,
     };
     sc.sensors = SensorOptions {
