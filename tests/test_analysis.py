@@ -60,9 +60,10 @@ def test_linearisation_matches_eq1(config, torque_map):
 
 def test_linearisation_against_the_simulator(config, torque_map):
     """Open loop (torque mode, linear spring, no sensors in the loop): the linear model's response equals Eq. 1's."""
-    sim = vssea.Simulator(config, torque_map)
+    # The linear model has no gear loss (a load-dependent friction): the simulator runs without it.
+    sim = vssea.Simulator(config.replace({"gear.efficiency": 1.0, "gear.backdrive_efficiency": 1.0}), spring={"linear": 300.0})
     k = 300.0
-    r = sim.run("torque", 0.5, reference=vssea.profiles.step(0.1, 2.0), stiffness=985.0, spring={"linear": k}, motor2_mode="off")
+    r = sim.run("torque", 0.5, reference=vssea.profiles.step(0.1, 2.0), stiffness=985.0, motor2_mode="off")
     plant = A.linearize(config, 985.0, 0.0, torque_map)
     a = plant.A.copy()  # the same plant with the linear spring k in place of the map's tangent
     n = config["gear.ratio"]
@@ -100,11 +101,12 @@ EXPECTED = {
     "fig10-robustness": True,
     "fig10-soft-vibrates": True,
     "fig10-soft-threshold": False,  # no load threshold in the model (docs/dynamics.md section 6)
-    "fig11-soft-fast": True,
-    "fig11-stiff-fast": False,  # K = pi/2 at 1 Hz saturates motor 1's drivers
+    # Within motor 1's reach (1 Hz, K = 0.26 rad) the soft mode follows, 5x worse than stiff: degraded, not failed.
+    "fig11-soft-fast": False,
+    "fig11-stiff-fast": False,  # K = pi/2 at 1 Hz needs 9.9 rad/s; motor 1 reaches 2.17 rad/s (back-EMF)
     "fig11-bandwidth": True,
     "fig11-range": True,
-    "fig11-slow": True,
+    "fig11-slow": False,  # 2 pi at 0.1 Hz needs 3.95 rad/s: both modes are voltage-limited alike
     "fig12-soft-safe": True,
     "fig12-pid": False,  # stiff deflection loop keeps a P offset (72 % of the reference)
     "fig13-hold": True,
@@ -114,7 +116,7 @@ EXPECTED = {
     "fig14-bounded": True,
     "fig15-energy": True,
     "stiffness-range": True,
-    "deflection-range": True,
+    "deflection-range": False,  # judged on the safe deflection: +-25 deg only up to ~38 Nm/rad (2.7 deg stiffest)
 }
 
 

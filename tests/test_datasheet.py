@@ -47,11 +47,12 @@ def test_table_i_row_computed(sheet):
     assert "not computable" in row["torque_density"]
 
 
-def test_change_time_within_paper_and_above_rated_speed_bound(sheet, config):
+def test_change_time_within_paper_and_above_no_load_speed_bound(sheet, config):
     # The paper: softest -> stiffest within 1 s (Sec. V, Fig. 13). It cannot beat the roller travel
-    # covered at motor 2's rated speed: (x_max - x_min) / (eta w_max).
+    # covered at motor 2's no-load speed at its driver's output voltage: (x_max - x_min) / (eta w_0).
     eta = config["ball_screw.lead"] / (2 * math.pi)
-    bound = (config["rollers.max"] - config["rollers.min"]) / (eta * config["motor2.max_speed"])
+    w0 = config["motor2.output_voltage_ratio"] * config["motor2.supply_voltage"] * config["motor2.speed_constant"]
+    bound = (config["rollers.max"] - config["rollers.min"]) / (eta * w0)
     for key in ("change_time_soft_to_stiff", "change_time_stiff_to_soft"):
         assert bound <= sheet[key] <= 1.0, key
     soft, stiff = sheet["stiffness_range"]

@@ -47,9 +47,10 @@ def test_paper_defaults():
 
 
 def test_overrides_and_errors(sim):
-    r = E.run("fig11", "stiff", "fast", simulator=sim, amplitude=0.5, duration=1.5)
-    assert r.params["amplitude"] == 0.5 and r.rows == 1500 and r.label == "fig11/stiff/fast"
-    assert r.spec["reference"]["amplitude"] == 0.5 and r.faults == ()
+    # An amplitude motor 1 can follow at 1 Hz (its back-EMF caps the output at ~2.2 rad/s).
+    r = E.run("fig11", "stiff", "fast", simulator=sim, amplitude=0.25, duration=1.5)
+    assert r.params["amplitude"] == 0.25 and r.rows == 1500 and r.label == "fig11/stiff/fast"
+    assert r.spec["reference"]["amplitude"] == 0.25 and r.faults == ()
     with pytest.raises(vssea.ScenarioError, match="unknown parameter 'bogus'"):
         E.run("fig9", simulator=sim, bogus=1)
     with pytest.raises(vssea.ScenarioError, match="mode 'medium'"):

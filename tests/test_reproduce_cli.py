@@ -118,6 +118,7 @@ def test_reproduce_end_to_end(tmp_path):
     pngs = sorted(p.name for p in tmp_path.glob("*.png"))
     mechanism = ["fig5c_torque_components.png", "fig7_torque_stiffness.png", "fig8_motor2_load.png"]
     extra = ["datasheet_families.png", "datasheet_energy.png", "sensitivity_relative_damping.png"]
+    extra += ["motors_speed_torque.png", "fig7bc_stiffness_modulation.png"]
     assert set(pngs) == {f"fig{n}.png" for n in range(9, 16)} | set(mechanism) | set(extra)
     for name in pngs:
         assert f"![{name}]({name})" in report
@@ -150,7 +151,8 @@ def test_reproduce_end_to_end(tmp_path):
     assert "relative_damping [Nm s/rad]" in pd.read_csv(tmp_path / "sensitivity_relative_damping.csv").columns
     assert json.loads((tmp_path / "datasheet.json").read_text())["format"] == "vssea-datasheet"
     sidecars = sorted((tmp_path / "runs").glob("*.json"))
-    assert len(sidecars) == 16 + 6  # every panel of Figs. 9-14 and the side runs
+    # Every panel of Figs. 9-14, the 8 side runs, the 2 motor spin-ups and the 6 Fig. 7b, c runs.
+    assert len(sidecars) == 16 + 8 + 2 + 6
     for side in sidecars:
         meta = json.loads(side.read_text())
         assert meta["format"] == "vssea-run"

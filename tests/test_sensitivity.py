@@ -76,8 +76,10 @@ def test_eq13_negative_damping_is_kd_jl_over_jg(config, torque_map):
 def test_sensitivity_rows(config, torque_map):
     rows = report.relative_damping_sensitivity(config, (0.5, 1.5, 3.0), map=torque_map)
     by = {r["relative_damping"]: r for r in rows}
-    # Too little damping: the stiff loop does not hold its load either (Fig. 10a fails).
-    assert not by[0.5]["stiff_rejects"] and by[0.5]["stiff_closed_loop_damping"] < 0
+    # Too little damping for the linearised loop (which has no gear loss): its stiff mode is unstable.
+    # The simulated gear's load-dependent loss, which below its regularisation speed damps the gear
+    # heavily, holds the stiff loop even there (docs/report.md, the sensitivity).
+    assert by[0.5]["stiff_closed_loop_damping"] < 0 and by[0.5]["stiff_rejects"]
     # The configured value: stiff rejects 10 Nm, soft keeps a limit cycle (Fig. 10b), as the paper shows.
     assert by[1.5]["as_paper"] and by[1.5]["soft_steady"] > 0.05 and by[1.5]["stiff_steady"] < 1e-3
     # Much more damping: the soft loop settles, unlike the paper's.
@@ -85,6 +87,7 @@ def test_sensitivity_rows(config, torque_map):
     # The simulated outcome follows the linearised sign at the ends of the sweep.
     assert (by[0.5]["soft_closed_loop_damping"] < 0) == by[0.5]["soft_limit_cycle"]
     assert (by[3.0]["soft_closed_loop_damping"] < 0) == by[3.0]["soft_limit_cycle"]
-    # The transient vibrates whatever the damping (motor 1 saturates on the pi/2 step).
-    assert all(r["soft_transient"] > 0.5 for r in rows)
+    # The soft transient vibrates exactly where the loop keeps its limit cycle (motor 1, voltage-limited
+    # at ~2.2 rad/s, takes the pi/2 step without the saturated overshoot it had as a current source).
+    assert all((r["soft_transient"] > 0.05) == r["soft_limit_cycle"] for r in rows)
     assert all(r["runs"]["soft"].params["load_time"] == 5.0 for r in rows)

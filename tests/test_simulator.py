@@ -327,7 +327,10 @@ def test_energy_channels_mean_what_they_say(config, sdm):
         # Electrical = back-EMF work + copper loss: the back-EMF constant over the torque constant
         # times the mechanical work, plus R i^2 accumulated over the ticks before row k. With the
         # ideal driver the current is constant over a tick, so the copper loss is R i^2 dt exactly.
-        res, ke_kt = config[f"motor{m[1]}.resistance"], 1 / (config[f"motor{m[1]}.speed_constant"] * config[f"motor{m[1]}.torque_constant"])
+        res, ke_kt = (
+            config[f"motor{m[1]}.resistance"],
+            1 / (config[f"motor{m[1]}.speed_constant"] * config[f"motor{m[1]}.torque_constant"]),
+        )
         copper = ideal[f"{m}_elec_energy"] - ke_kt * ideal[f"{m}_mech_energy"]
         loss = np.concatenate([[0.0], np.cumsum(res * ideal[i][:-1] ** 2 * dt)])
         np.testing.assert_allclose(copper, loss, rtol=1e-9, atol=1e-12)
@@ -370,7 +373,9 @@ def test_fig11_stiff_follows_1_hz_without_the_torque_limit(sim):
     limited = sim.experiment("fig11_stiff_fast")
     assert "control_saturated" in limited.faults
     # Without the drivers' limits: no current limit, and an ideal current source (no supply voltage).
-    free = sim.experiment("fig11_stiff_fast", output_limit=math.inf, plant={"current_limit": "none", "motor_model": "current_source"})
+    free = sim.experiment(
+        "fig11_stiff_fast", output_limit=math.inf, plant={"current_limit": "none", "motor_model": "current_source"}
+    )
     assert free.spec["output_limit"] == "inf"
     err = np.max(np.abs(free.window("error", 1.0, 2.5)))
     assert err < 0.03 * 2 * math.pi < np.max(np.abs(limited.window("error", 1.0, 2.5)))
@@ -402,6 +407,6 @@ def test_fig14_motor2_current_bounded_and_larger_when_soft(sim, config):
     cont = config["motor2.current_continuous"]
     assert np.max(np.abs(i_soft)) < cont and np.max(np.abs(i_stiff)) < cont
     assert rms(i_soft) > 2 * rms(i_stiff)
-    # The references ask for 5 Nm; the P loop reaches ~Kp / (Kp + k) of it (docs/dynamics.md, Fig. 12).
-    assert abs(abs(soft["tau_s"][1999]) / 5.0 - 2500 / (2500 + SOFT)) < 0.05
-    assert abs(abs(stiff["tau_s"][1999]) / 5.0 - 2500 / (2500 + 0.95 * STIFF)) < 0.05
+    # Equal output torque: the references add Eq. 14's P offset (5 Nm / Kp), so both modes settle at 5 Nm.
+    assert abs(abs(soft["tau_s"][1999]) / 5.0 - 1) < 0.05
+    assert abs(abs(stiff["tau_s"][1999]) / 5.0 - 1) < 0.05

@@ -7,6 +7,9 @@ Ki 35 Nm/(rad s), Kd 95 Nm s/rad, referred to the gear output), 10 RK4 substeps 
 deflection stays far from the hard stops, so the options below make the comparison exact:
 
 - ``current_limit = "none"`` (the command is never above the peak anyway; asserted);
+- the drivers are ideal current sources (``motor_model = "current_source"``) and the gear is
+  lossless (``gear.efficiency = gear.backdrive_efficiency = 1``): the peers implement neither the
+  current loop with its voltage limit nor the gear's load-dependent loss;
 - the prototype's friction is viscous only (no Coulomb term on any body), so the regularised sign
   never enters;
 - sensors: vssea's own model (encoder quantization ``floor(angle * counts_per_rad)``, backward
@@ -42,7 +45,9 @@ RELATIVE_DAMPING = 2.5
 
 
 def config() -> vssea.ActuatorConfig:
-    return vssea.ActuatorConfig.paper_prototype().replace({"vsam.relative_damping": RELATIVE_DAMPING})
+    return vssea.ActuatorConfig.paper_prototype().replace(
+        {"vsam.relative_damping": RELATIVE_DAMPING, "gear.efficiency": 1.0, "gear.backdrive_efficiency": 1.0}
+    )
 
 
 def roller_for(cfg: vssea.ActuatorConfig, k: float) -> float:
@@ -62,7 +67,7 @@ def vssea_kwargs(cfg: vssea.ActuatorConfig, k: float, duration: float, nonlinear
         gains=GAINS,
         substeps=SUBSTEPS,
         dt=DT,
-        plant={"current_limit": "none"},
+        plant={"current_limit": "none", "motor_model": "current_source"},
         initial={"roller": roller_for(cfg, k)},
     )
     if nonlinear:

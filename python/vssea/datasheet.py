@@ -11,12 +11,12 @@ in :data:`UNITS`):
   (``x_r = cbrt(3 n E I r^2 / k)``). The maximum deflection of a setting is the smaller of the hard
   stop (25 deg, Table I) and the model's safe deflection (leaf stress at yield, roller at the leaf
   end, or the torque peak).
-- **Stiffness change time and modulation speed**: a simulated stiffness step softest -> stiffest
-  at 0.2 s and back at 1.2 s, at zero deflection (motor 1 holding the gear at 0, no load), with
-  motor 2 held to its rated speed (the driver's speed derate; without it the bang-bang step reaches
-  three times the EC 60 flat's rated speed). The change time is until the zero-deflection stiffness
-  stays within 2 % of the log-range around the target; the average speed is the range over that
-  time, the peak is the largest ``|dk/dt|``.
+- **Stiffness change time and modulation speed** (the one definition the report quotes too): a
+  simulated stiffness step softest -> stiffest at 0.2 s and back at 1.2 s, at zero deflection
+  (motor 1 holding the gear at 0, no load), motor 2 at its driver's peak current and as fast as its
+  supply voltage lets it run (the electrical motor model: the back-EMF caps its speed). The change
+  time is until the zero-deflection stiffness stays within 2 % of the log-range around the target;
+  the average speed is the range over that time, the peak is the largest ``|dk/dt|``.
 - **Energy to change stiffness**, per step softest -> each setting and back: simulated roller
   moves of one (1 - cos) half cycle in 0.5 s each way (the half period of the paper's 1 Hz
   modulation, Fig. 13b), held for 0.5 s in between, (a) at equilibrium and (b) at a fixed
@@ -93,6 +93,7 @@ UNITS = {
     "move_time": "s",
     "peak_output_torque": "Nm",
     "max_output_speed": "rad/s",
+    "no_load_output_speed": "rad/s",
     "fig14_soft_max_motor2_current": "A",
     "max_stored_energy": "J (its 'value'; 'stiffness' Nm/rad, 'roller_position' m, 'deflection' rad)",
 }
@@ -309,7 +310,6 @@ def datasheet(
         reference=0.0,
         stiffness=profiles.samples(np.where((np.arange(n) >= 200) & (np.arange(n) < 1200), stiff, soft)),
         initial={"roller": x_soft},
-        plant={"speed_limit": True},
     )
     t, k = r.t, r["stiffness_zero"]
     up = _change_time(t[t < 1.2], k[t < 1.2], 0.2, stiff, soft, stiff)
@@ -364,6 +364,10 @@ def datasheet(
         "energy_stiff_to_soft": eq[-1]["energy_back"],
         "peak_output_torque": cfg.peak_output_torque,
         "max_output_speed": cfg.max_output_speed,
+        "no_load_output_speed": cfg["motor1.output_voltage_ratio"]
+        * cfg["motor1.supply_voltage"]
+        * cfg["motor1.speed_constant"]
+        / cfg["gear.ratio"],
         "fig14_soft_max_motor2_current": f14_i,
         "table_i": row,
         "config_toml": cfg.to_toml_string(),
@@ -381,8 +385,8 @@ _NOTES = {
     "energy_modulation": "BEC: motor-2 current bounded below its peak while modulating at a deflection (Fig. 14 soft and "
     "every at-deflection step below)",
     "torque_density": "needs the actuator mass, which the model does not hold",
-    "modulation_speed": "average = range / (softest -> stiffest time) of a step with motor 2 at its rated speed; the "
-    "paper does not say how it measures its 3000",
+    "modulation_speed": "average = range / (softest -> stiffest time) of a step with motor 2 at its peak current and "
+    "supply voltage (the report's claims use the same step); the paper does not say how it measures its 3000",
 }
 
 
@@ -420,7 +424,7 @@ def tables(sheet: dict) -> list[Table]:
                 "stiffness change time softest -> stiffest",
                 f"within {p['change_time_soft_to_stiff'][0]:g} s ({p['change_time_soft_to_stiff'][2]})",
                 _fmt_time(sheet["change_time_soft_to_stiff"]),
-                "a step, motor 2 at its peak current and rated speed; the bang-bang arrival overshoots the stiff end stop by "
+                "a step, motor 2 at its peak current and supply voltage; the bang-bang arrival overshoots the stiff end stop by "
                 f"{1e3 * sheet['step_overshoot']:.2f} mm (faults: " + (", ".join(sheet["step_faults"]) or "none") + ")",
             ],
             [
@@ -478,8 +482,8 @@ def tables(sheet: dict) -> list[Table]:
             [
                 "output speed",
                 f"~pi/2 rad/s ({p['output_speed'][2]})",
-                f"{sheet['max_output_speed']:.3f} rad/s",
-                "EC 90 flat rated speed / 100",
+                f"{sheet['max_output_speed']:.3f} rad/s rated, {sheet['no_load_output_speed']:.2f} rad/s no load",
+                "EC 90 flat rated speed / 100; no load: the driver's output voltage over the back-EMF constant, / 100",
             ],
             ["motion range", "no limitation (Table I; Sec. V, Figs. 11a, c)", "unlimited", "no link stop in the model"],
         ],

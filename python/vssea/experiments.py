@@ -158,9 +158,16 @@ def _b13(sim: Simulator, p: dict) -> dict:
     }
 
 
+#: Eq. 14's proportional gain (Fig. 12 caption), Nm/rad at the gear output.
+_EQ14_KP = 2500.0
+
+
 def _b14(sim: Simulator, p: dict) -> dict:
     k = p["stiffness"]
-    dq = -_deflection_for_torque(sim, k, p["torque"])
+    # Equal output torque in both modes (the paper's comparison): the deflection loop settles where
+    # the spring torque balances its P term, tau_s(dq) = Kp (dq_ref - dq), so the reference is the
+    # deflection of the wanted torque plus torque / Kp (Ki = 15 would take (Kp + k) / Ki ~ 200 s).
+    dq = -(_deflection_for_torque(sim, k, p["torque"]) + p["torque"] / _EQ14_KP)
     return {
         "mode": "deflection",
         "duration": p["duration"],

@@ -26,8 +26,10 @@ __all__ = [
     "fig13",
     "fig14",
     "fig15",
+    "fig7_modulation",
     "relative_damping",
     "relative_damping_figure",
+    "speed_torque",
     "write_experiment_figures",
 ]
 
@@ -234,3 +236,72 @@ def relative_damping_figure(rows, path: str | os.PathLike, chosen: float | None 
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return os.fspath(path)
+
+
+def speed_torque(curves: dict):
+    """The motors' speed-torque lines against the catalogue's: one panel per motor from
+    :func:`vssea.report.motor_curves`' result: the catalogue line at the nominal voltage (from its
+    no-load speed and stall torque), the model's envelope ``kt min(I, (V - w / k_n) / R)`` at the
+    nominal voltage and at the driver's largest output voltage, the drivers' peak and continuous
+    current limits, the simulated spin-up at the peak current (the model's curve from a run) and the
+    operating points of paper experiments."""
+    fig, axes = _grid(1, 2, "Motors: speed-torque lines, catalogue vs model (motor shaft)", figsize=(12, 4.4))
+    for j, m in enumerate((1, 2)):
+        c = curves[m]
+        ax = axes[0, j]
+        n0, stall, u_n = c["catalogue"]["no_load_speed"], c["catalogue"]["stall_torque"], c["catalogue"]["voltage"]
+        ax.plot(
+            [0.0, n0], [stall, 0.0], "k-", lw=2.5, alpha=0.35, label=f"catalogue line at {u_n:g} V ({c['catalogue']['part']})"
+        )
+        w = np.linspace(0.0, c["model"]["no_load_speed_nominal"], 200)
+        ax.plot(w, c["model"]["line_nominal"](w), "C0--", lw=1.2, label=f"model, {u_n:g} V at the terminals")
+        w2 = np.linspace(0.0, c["model"]["no_load_speed_supply"], 200)
+        ax.plot(
+            w2,
+            c["model"]["envelope"](w2),
+            "C1-",
+            lw=1.2,
+            label=f"model envelope: {c['model']['v_max']:.2f} V, {c['model']['peak']:g} A",
+        )
+        ax.axhline(c["model"]["kt"] * c["model"]["continuous"], color="C3", lw=0.8, ls=":", label="continuous current limit")
+        s = c["spin_up"]
+        ax.plot(s["speed"], s["torque"], ".", ms=2.5, color="C2", label="simulated spin-up at the peak current")
+        for name, (ws, ts) in c["operating"].items():
+            ax.plot(ws, ts, ",", alpha=0.4, label=f"operating points: {name}")
+        ax.set(
+            xlabel="motor speed [rad/s]",
+            ylabel="motor torque kt i [Nm]",
+            title=f"{'ab'[j]}) motor {m}: {c['catalogue']['name']}",
+            xlim=(0, 1.05 * max(n0, c["model"]["no_load_speed_nominal"])),
+            ylim=(0, 1.05 * stall),
+        )
+        ax.legend(fontsize=6.5, loc="upper right")
+    return fig
+
+
+def fig7_modulation(runs: dict):
+    """Fig. 7b, c: 90 % and 70 % stiffness modulation at non-equilibrium positions, from
+    :func:`vssea.report.fig7_modulation_runs`' runs (``{(m, q): SimResult}``): the local stiffness at
+    the deflection (large deflection model, the map) against its reference, the zero-deflection
+    stiffness of the same roller position, the small deflection model's Eq. 9 at the same roller and
+    deflection, and the output torque."""
+    mods = sorted({m for m, _ in runs}, reverse=True)
+    fig, axes = _grid(2, len(mods), "Fig. 7b, c: stiffness modulation at a deflection (stiffness control at the deflection)")
+    for j, m in enumerate(mods):
+        ax_k, ax_t = axes[0, j], axes[1, j]
+        for i, q in enumerate(sorted(q for mm, q in runs if mm == m)):
+            r = runs[(m, q)]
+            col = f"C{i}"
+            ax_k.plot(r.t, r["stiffness"], color=col, label=f"LDM at {q:g} rad ({np.degrees(q):.1f} deg)")
+            ax_k.plot(r.t, r["stiffness_zero"], color=col, ls=":", lw=1)
+            ax_k.plot(r.t, r["sdm_stiffness"], color=col, ls="-.", lw=1)
+            ax_t.plot(r.t, np.abs(r["tau_s"]), color=col, label=f"{q:g} rad")
+        r0 = runs[(m, min(q for mm, q in runs if mm == m))]
+        ax_k.plot(r0.t, r0["ref_stiffness"], "k--", lw=1, label="reference (local stiffness)")
+        ax_k.plot([], [], "k:", lw=1, label="zero-deflection stiffness of the roller position")
+        ax_k.plot([], [], "k-.", lw=1, label="SDM (Eq. 9) at the same roller and deflection")
+        ax_k.set(xlabel="time [s]", ylabel="stiffness [Nm/rad]", title=f"{'bc'[j]}) {100 * m:.0f} % stiffness modulation")
+        ax_k.legend(fontsize=6.5)
+        ax_t.set(xlabel="time [s]", ylabel="output torque |tau_s| [Nm]", title=f"{'bc'[j]}) output torque")
+        ax_t.legend(fontsize=7)
+    return fig

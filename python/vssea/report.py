@@ -24,19 +24,61 @@ from . import analysis as A
 from . import experiments as E
 from ._core import __version__
 from ._tables import Table
-from .simulation import SOFT, STIFF, Simulator
+from .simulation import SOFT, STIFF, Simulator, profiles
 
-__all__ = ["Claim", "evaluate_claims", "relative_damping_sensitivity", "reproduce", "run_all", "side_runs"]
+__all__ = [
+    "CATALOGUE_LINES",
+    "Claim",
+    "evaluate_claims",
+    "feasible_fig11",
+    "fig7_modulation_runs",
+    "motor_claims",
+    "motor_curves",
+    "motor1_reach",
+    "motor_spin_ups",
+    "relative_damping_sensitivity",
+    "reproduce",
+    "run_all",
+    "side_runs",
+    "side_specs",
+]
 
-#: Extra runs the claims need: key -> (experiment, mode, variant, overrides).
-SIDE_RUNS = {
-    "fig10_soft_load0": ("fig10", "soft", None, {"load": 0.0, "duration": 6.0}),
-    "fig10_soft_load0.5": ("fig10", "soft", None, {"load": 0.5, "duration": 6.0}),
-    "fig10_soft_load2": ("fig10", "soft", None, {"load": 2.0, "duration": 6.0}),
-    "fig10_soft_load5": ("fig10", "soft", None, {"load": 5.0, "duration": 6.0}),
-    "fig11_stiff_fast_K0.5": ("fig11", "stiff", "fast", {"amplitude": 0.5}),
-    "fig11_soft_fast_K0.5": ("fig11", "soft", "fast", {"amplitude": 0.5}),
-}
+
+def motor1_reach(config) -> float:
+    """The output speed motor 1 can reach (rad/s): its driver's largest terminal voltage against the
+    back-EMF, ``output_voltage_ratio * supply_voltage * speed_constant / N`` (no load)."""
+    c = config
+    return c["motor1.output_voltage_ratio"] * c["motor1.supply_voltage"] * c["motor1.speed_constant"] / c["gear.ratio"]
+
+
+def feasible_fig11(config) -> dict:
+    """Fig. 11's trajectories scaled to what motor 1 can reach (peak speed of ``K (1 - cos(2 pi f t))``
+    is ``2 pi f K``): at 1 Hz the amplitude whose peak speed is 75 % of :func:`motor1_reach`, and for the
+    2 pi amplitude the frequency whose peak speed is 90 % of it. Returns ``{"fast_amplitude": rad,
+    "slow_frequency": Hz, "reach": rad/s}``."""
+    w = motor1_reach(config)
+    return {
+        "reach": w,
+        "fast_amplitude": round(0.75 * w / (2 * math.pi), 3),
+        "slow_frequency": round(0.9 * w / (2 * math.pi) ** 2, 4),
+    }
+
+
+def side_specs(config) -> dict:
+    """Extra runs the claims need: key -> (experiment, mode, variant, overrides). The Fig. 11 variants
+    run the paper's trajectories at the amplitude / frequency motor 1 can reach (:func:`feasible_fig11`)."""
+    f = feasible_fig11(config)
+    slow = {"frequency": f["slow_frequency"], "duration": 1.0 + 1.0 / f["slow_frequency"]}
+    return {
+        "fig10_soft_load0": ("fig10", "soft", None, {"load": 0.0, "duration": 6.0}),
+        "fig10_soft_load0.5": ("fig10", "soft", None, {"load": 0.5, "duration": 6.0}),
+        "fig10_soft_load2": ("fig10", "soft", None, {"load": 2.0, "duration": 6.0}),
+        "fig10_soft_load5": ("fig10", "soft", None, {"load": 5.0, "duration": 6.0}),
+        "fig11_stiff_fast_reachable": ("fig11", "stiff", "fast", {"amplitude": f["fast_amplitude"]}),
+        "fig11_soft_fast_reachable": ("fig11", "soft", "fast", {"amplitude": f["fast_amplitude"]}),
+        "fig11_stiff_slow_reachable": ("fig11", "stiff", "slow", slow),
+        "fig11_soft_slow_reachable": ("fig11", "soft", "slow", slow),
+    }
 
 
 def _jobs():
@@ -58,17 +100,18 @@ def run_all(simulator: Simulator | None = None, progress: Callable[[str], None] 
         if progress:
             progress(E.get(name).label(mode, variant))
     runs["fig15"] = runs["fig14"]
-    side = {}
-    for key, (name, mode, variant, over) in SIDE_RUNS.items():
-        side[key] = E.run(name, mode, variant, simulator=sim, **over)
-        if progress:
-            progress(key)
+    side = side_runs(sim, progress)
     return runs, side
 
 
-def side_runs(simulator: Simulator | None = None) -> dict:
+def side_runs(simulator: Simulator | None = None, progress: Callable[[str], None] | None = None) -> dict:
     sim = simulator or Simulator()
-    return {k: E.run(n, m, v, simulator=sim, **o) for k, (n, m, v, o) in SIDE_RUNS.items()}
+    out = {}
+    for k, (n, m, v, o) in side_specs(sim.config).items():
+        out[k] = E.run(n, m, v, simulator=sim, **o)
+        if progress:
+            progress(k)
+    return out
 
 
 @dataclass(frozen=True)
@@ -104,23 +147,55 @@ def _rms(x) -> float:
     return float(np.sqrt(np.mean(np.asarray(x) ** 2)))
 
 
-def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
-    """The claims table from :func:`run_all`'s runs (``vsam``: a :class:`~vssea.Vsam` for the ranges)."""
+def _track(r, start=None):
+    return A.tracking_error(r.t, r["q_l"], r["ref"], start=r.params["start"] if start is None else start)
+
+
+def _voltage(r, m: int = 1) -> str:
+    """How close a run came to motor ``m``'s voltage limit, in words with the numbers."""
+    c = r.config
+    v_max = c[f"motor{m}.output_voltage_ratio"] * c[f"motor{m}.supply_voltage"]
+    emf = float(np.abs(r[f"emf_m{m}"]).max())
+    hit = f"voltage_limit_m{m}" in r.faults
+    return f"back-EMF up to {emf:.0f} V of the driver's {v_max:.0f} V" + (" (voltage-limited)" if hit else "")
+
+
+def _safe_range(vs, config, lim: float) -> tuple[float, float]:
+    """The stiffest zero-deflection setting whose safe deflection still reaches the hard stop, Nm/rad,
+    and the safe deflection at the stiffest setting, rad."""
+    xs = np.linspace(config["rollers.min"], config["rollers.max"], 400)
+    safe = np.asarray(vs.safe_deflection(xs), dtype=float)
+    ok = xs[safe >= lim - 1e-9]
+    coef = 3 * config["leaf.count"] * config.leaf_rigidity * config["vsam.lever_radius"] ** 2
+    k_ok = float(coef / ok.min() ** 3) if ok.size else 0.0
+    return k_ok, float(safe[0])
+
+
+def evaluate_claims(runs, side, vsam=None, sheet=None) -> list[Claim]:
+    """The claims table from :func:`run_all`'s runs (``vsam``: a :class:`~vssea.Vsam` for the ranges;
+    ``sheet``: :func:`vssea.datasheet.datasheet`'s result, whose stiffness-change step defines the
+    change time and the modulation speed for the report and the datasheet alike; computed if not
+    given). Every note is built from the numbers it describes."""
     from .mechanics import Vsam
 
     out: list[Claim] = []
     r9s, r9k = runs["fig9"][("soft", None)], runs["fig9"][("stiff", None)]
+    cfg = r9s.config
     for r, mode, load, k in ((r9s, "soft", 5.0, 21.0), (r9k, "stiff", 15.0, 985.0)):
         gear_err = abs(float(r.window("q_g", r.t[-1] - 0.5).mean()) - math.pi / 2)
         dq = -float(r.window("deflection", r.t[-1] - 0.5).mean())
+        k_loc = float(r.window("stiffness", r.t[-1] - 0.5).mean())
+        ratio = dq / (load / k)
+        shape = "softens" if ratio > 1.005 else ("stiffens" if ratio < 0.995 else "is linear to 0.5 %")
         out.append(
             Claim(
                 f"fig9-{mode}",
                 "Fig. 9",
                 f"gear PID holds q_g at pi/2; a {load:g} Nm load deflects the {mode} link ({k:g} Nm/rad)",
                 f"gear error {gear_err * 1e3:.2f} mrad; link deflection {dq:.4f} rad vs load/k = {load / k:.4f}",
-                gear_err < 2e-3 and abs(dq / (load / k) - 1) < 0.1,
-                "the soft spring softens with deflection (map), so slightly more than load/k",
+                gear_err < 2e-3 and abs(ratio - 1) < 0.1,
+                f"deflection {ratio:.3f} x load/k: the large-deflection spring {shape} at this setting "
+                f"(local stiffness at the load {k_loc:.1f} Nm/rad, {k:g} at zero deflection)",
             )
         )
     per_nm_s, per_nm_k = -r9s.window("deflection", 4.0).mean() / 5.0, -r9k.window("deflection", 4.0).mean() / 15.0
@@ -131,6 +206,7 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             "the link is very sensitive to loads with the gear loop, particularly in soft mode",
             f"link deviation per Nm: soft {per_nm_s:.4f}, stiff {per_nm_k:.5f} rad/Nm",
             per_nm_s > 10 * per_nm_k,
+            f"soft is {per_nm_s / per_nm_k:.0f} times as sensitive: the gear loop does not see the link",
         )
     )
     r10k, r10s = runs["fig10"][("stiff", None)], runs["fig10"][("soft", None)]
@@ -144,6 +220,7 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             f"10 Nm: peak deviation {d.peak_deviation * 1e3:.1f} mrad, back within 5 mrad after {d.recovery_time:.3f} s, "
             f"final {d.final_deviation * 1e3:.2f} mrad",
             f10["stiff_rejects"],
+            "" if f10["stiff_rejects"] else "the link does not return within 5 mrad of pi/2",
         )
     )
     gear_dev = abs(float(r9k.window("q_l", 4.0).mean()) - math.pi / 2) / 15.0
@@ -155,6 +232,7 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             "feeding back q_l improves robustness against external loads",
             f"stiff: static link error per Nm {gear_dev * 1e3:.3f} mrad/Nm (gear PID) vs {link_dev * 1e3:.3f} mrad/Nm (link PID)",
             link_dev < gear_dev,
+            f"{gear_dev / link_dev:.1f} times smaller with the link fed back" if link_dev > 0 else "",
         )
     )
     osc_s, osc_k = f10["soft_oscillation"], f10["stiff_oscillation"]
@@ -163,84 +241,131 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             "fig10-soft-vibrates",
             "Fig. 10b",
             "link PID, soft mode: transient degraded by large vibrations",
-            f"link oscillation 1.5 s to the load: soft {osc_s:.3f} rad p-p, stiff {osc_k:.3f} rad p-p",
+            f"link oscillation 1.5 s to the load: soft {osc_s:.3f} rad p-p, stiff {osc_k:.4f} rad p-p",
             f10["soft_vibrates"],
-            "a limit cycle of the soft spring mode (negative damping of Eq. 13's Kd across the spring)",
+            (
+                f"the soft loop vibrates ({osc_s:.3f} rad p-p); Eq. 13's Kd acts across the spring and undamps its mode "
+                "(sensitivity section)"
+                if f10["soft_vibrates"]
+                else "the soft loop settles in the model"
+            ),
         )
     )
     loads = {k: side[k] for k in side if k.startswith("fig10_soft_load")}
     amps = {float(k.split("load")[1]): A.oscillation(r.t, r["q_l"], start=4.0, end=6.0) for k, r in loads.items()}
+    lo_amp, hi_amp = amps[min(amps)], amps[max(amps)]
+    threshold = bool(lo_amp < 0.01 and hi_amp > 0.05)
+    spread = (max(amps.values()) - min(amps.values())) / max(max(amps.values()), 1e-12)
     out.append(
         Claim(
             "fig10-soft-threshold",
             "Fig. 10b",
             "soft mode tolerates only loads < 1 Nm (robust stability)",
             "oscillation 4-6 s (rad p-p) at loads " + ", ".join(f"{k:g} Nm: {v:.3f}" for k, v in sorted(amps.items())),
-            bool(amps[min(amps)] < 0.01 and amps[max(amps)] > 0.05),
-            "does not reproduce as a load threshold: in the model the soft loop's stability does not depend on the load "
-            "(it oscillates at every load with b_rel = 1.5 Nm s/rad, settles at every load with b_rel >= 2.5); "
-            "see docs/dynamics.md section 6",
+            threshold,
+            (
+                "settles at small loads and oscillates at large ones"
+                if threshold
+                else f"no load threshold: the oscillation changes by {100 * spread:.0f} % between {min(amps):g} and "
+                f"{max(amps):g} Nm (the soft loop's stability does not depend on the load in the model; b_rel decides it, "
+                "see the sensitivity section)"
+            ),
         )
     )
     f11 = runs["fig11"]
-    te = {key: A.tracking_error(r.t, r["q_l"], r["ref"], start=r.params["start"]) for key, r in f11.items()}
+    feas = feasible_fig11(cfg)
+    te = {key: _track(r) for key, r in f11.items()}
+    te_r = {key: _track(side[f"fig11_{key[0]}_{key[1]}_reachable"]) for key in f11}
+    k_fast, f_slow, reach = feas["fast_amplitude"], feas["slow_frequency"], feas["reach"]
+    need_fast = 2 * math.pi * 1.0 * f11[("soft", "fast")].params["amplitude"]
+    need_slow = 2 * math.pi * f11[("soft", "slow")].params["frequency"] * f11[("soft", "slow")].params["amplitude"]
+    soft_r, stiff_r = te_r[("soft", "fast")].relative_rms, te_r[("stiff", "fast")].relative_rms
     out.append(
         Claim(
             "fig11-soft-fast",
             "Fig. 11b",
             "soft mode cannot follow the 1 Hz trajectory",
-            f"K = pi/2, 1 Hz: RMS error {100 * te[('soft', 'fast')].relative_rms:.0f} % of the range",
-            te[("soft", "fast")].relative_rms > 0.2,
+            f"1 Hz, K = {k_fast:g} rad (within motor 1's reach): RMS error soft {100 * soft_r:.1f} %, stiff "
+            f"{100 * stiff_r:.2f} % "
+            f"of the range; at the paper's K = pi/2: soft {100 * te[('soft', 'fast')].relative_rms:.0f} %, "
+            f"stiff {100 * te[('stiff', 'fast')].relative_rms:.0f} %",
+            soft_r > 0.2,
+            (
+                f"judged where motor 1 can follow: at the paper's K = pi/2 the trajectory needs {need_fast:.1f} rad/s and "
+                "motor 1 "
+                f"reaches {reach:.2f} rad/s ({_voltage(f11[('soft', 'fast')])}), so both modes fail there; "
+                + (
+                    "within reach the soft mode fails on its own"
+                    if soft_r > 0.2
+                    else f"within reach the soft mode follows, {soft_r / stiff_r:.0f} times worse than stiff (degraded, not "
+                    "failed)"
+                )
+            ),
         )
     )
-    sat = "control_saturated" in f11[("stiff", "fast")].faults
+    stiff_paper = te[("stiff", "fast")].relative_rms
     out.append(
         Claim(
             "fig11-stiff-fast",
             "Fig. 11d",
             "stiff mode follows the 1 Hz trajectory (K = pi/2)",
-            f"K = pi/2, 1 Hz: RMS error {100 * te[('stiff', 'fast')].relative_rms:.0f} % of the range"
-            + (", motor-1 driver saturated" if sat else ""),
-            te[("stiff", "fast")].relative_rms < 0.05,
-            "infeasible for the prototype's motor 1: it needs ~270 Nm peak, the drivers give 143 Nm (docs/dynamics.md)",
+            f"K = pi/2, 1 Hz: RMS error {100 * stiff_paper:.0f} % of the range; K = {k_fast:g} rad: {100 * stiff_r:.2f} %",
+            stiff_paper < 0.05,
+            (
+                f"infeasible for the prototype's motor 1: the trajectory needs {need_fast:.1f} rad/s, motor 1 reaches "
+                f"{reach:.2f} rad/s ({_voltage(f11[('stiff', 'fast')])}); at K = {k_fast:g} rad it follows"
+                if stiff_paper >= 0.05
+                else "follows"
+            ),
         )
     )
-    k05s = A.tracking_error(
-        side["fig11_stiff_fast_K0.5"].t, side["fig11_stiff_fast_K0.5"]["q_l"], side["fig11_stiff_fast_K0.5"]["ref"], start=1.0
-    )
-    k05f = A.tracking_error(
-        side["fig11_soft_fast_K0.5"].t, side["fig11_soft_fast_K0.5"]["q_l"], side["fig11_soft_fast_K0.5"]["ref"], start=1.0
-    )
+    band = stiff_r < 0.05 and soft_r > 3 * stiff_r
     out.append(
         Claim(
             "fig11-bandwidth",
             "Fig. 11",
             "increasing the stiffness improves 1 Hz tracking (bandwidth)",
-            f"K = 0.5 rad, 1 Hz (within the drivers): RMS error stiff {100 * k05s.relative_rms:.1f} %, "
-            f"soft {100 * k05f.relative_rms:.0f} % of the range",
-            k05s.relative_rms < 0.05 and k05f.relative_rms > 3 * k05s.relative_rms,
-            "shown at an amplitude the prototype's drivers can deliver",
+            f"K = {k_fast:g} rad, 1 Hz (within motor 1's reach): RMS error stiff {100 * stiff_r:.2f} %, soft "
+            f"{100 * soft_r:.1f} % "
+            "of the range",
+            band,
+            f"stiff tracks {soft_r / stiff_r:.1f} times better at an amplitude the prototype can deliver",
         )
     )
-    rs = f11[("stiff", "slow")]
+    rs = side["fig11_stiff_slow_reachable"]
+    rng_ok = rs["q_l"].max() > 3.9 * math.pi and te_r[("stiff", "slow")].rms < 5e-3
     out.append(
         Claim(
             "fig11-range",
             "Fig. 11c",
             "no limitation in motion range (2 pi (1 - cos) trajectories)",
-            f"stiff, 0.1 Hz: link reaches {rs['q_l'].max() / math.pi:.2f} pi rad, "
-            f"RMS error {te[('stiff', 'slow')].rms * 1e3:.2f} mrad",
-            rs["q_l"].max() > 3.9 * math.pi and te[("stiff", "slow")].rms < 5e-3,
+            f"stiff, 2 pi at {f_slow:g} Hz: link reaches {rs['q_l'].max() / math.pi:.2f} pi rad, "
+            f"RMS error {te_r[('stiff', 'slow')].rms * 1e3:.2f} mrad",
+            rng_ok,
+            f"judged at {f_slow:g} Hz, within motor 1's reach; at the paper's 0.1 Hz the trajectory needs {need_slow:.2f} rad/s "
+            f"(motor 1 reaches {reach:.2f}) and the link lags by up to "
+            f"{te[('stiff', 'slow')].peak:.2f} rad, but it still turns without limit",
         )
     )
+    slow_ok = te[("soft", "slow")].relative_rms < 0.05 and te[("stiff", "slow")].rms < te[("soft", "slow")].rms
+    slow_ok_r = te_r[("soft", "slow")].relative_rms < 0.05 and te_r[("stiff", "slow")].rms < te_r[("soft", "slow")].rms
     out.append(
         Claim(
             "fig11-slow",
             "Fig. 11a, c",
             "at 0.1 Hz both modes follow; stiff better",
-            f"RMS error soft {100 * te[('soft', 'slow')].relative_rms:.2f} %, "
-            f"stiff {100 * te[('stiff', 'slow')].relative_rms:.3f} % of the range",
-            te[("soft", "slow")].relative_rms < 0.05 and te[("stiff", "slow")].rms < te[("soft", "slow")].rms,
+            f"0.1 Hz: RMS error soft {100 * te[('soft', 'slow')].relative_rms:.2f} %, stiff "
+            f"{100 * te[('stiff', 'slow')].relative_rms:.2f} %; {f_slow:g} Hz: soft "
+            f"{100 * te_r[('soft', 'slow')].relative_rms:.2f} %, "
+            f"stiff {100 * te_r[('stiff', 'slow')].relative_rms:.3f} % of the range",
+            slow_ok,
+            (
+                "holds"
+                if slow_ok
+                else f"at 0.1 Hz motor 1 is voltage-limited ({need_slow:.2f} rad/s needed, {reach:.2f} reached) and both modes "
+                "lag "
+                f"alike; at {f_slow:g} Hz " + ("both follow and stiff is better" if slow_ok_r else "they still do not")
+            ),
         )
     )
     f12 = runs["fig12"]
@@ -254,10 +379,14 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             "soft mode: large deflections for small output torques; stiff mode for higher torque",
             f"soft {dq_s:.3f} rad for {abs(t_s):.1f} Nm; stiff {dq_k:.4f} rad for {abs(t_k):.1f} Nm",
             abs(dq_s) > 5 * abs(dq_k) and abs(t_k) > 2 * abs(t_s),
+            f"per Nm: soft {abs(dq_s / t_s):.3f}, stiff {abs(dq_k / t_k):.4f} rad",
         )
     )
     errs = {key: A.tracking_error(r.t, r["deflection"], r["ref"], start=1.5) for key, r in f12.items()}
     worst = max(e.rms / abs(f12[key].params["deflection"]) for key, e in errs.items())
+    kp, ki, _ = A.PAPER_GAINS["deflection"]
+    k_loc = float(reg_k.window("stiffness", 3.5).mean())
+    reached = dq_k / reg_k.params["deflection"]
     out.append(
         Claim(
             "fig12-pid",
@@ -266,8 +395,16 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             "deflection RMS error over |reference|: "
             + ", ".join(f"{m} {v}: {100 * e.rms / abs(f12[(m, v)].params['deflection']):.0f} %" for (m, v), e in errs.items()),
             worst < 0.1,
-            "stable and well damped in both modes, but the stiff loop keeps a P offset (it reaches Kp/(Kp+k) = 72 % of the "
-            "reference; Ki = 15 removes it over ~170 s)",
+            (
+                "stable and well damped in both modes"
+                + (
+                    ""
+                    if worst < 0.1
+                    else f", but the stiff loop keeps a P offset: it reaches {100 * reached:.0f} % of its reference "
+                    f"(Kp / (Kp + k) = {100 * kp / (kp + k_loc):.0f} % with the local stiffness {k_loc:.0f} Nm/rad); "
+                    f"Ki = {ki:g} removes it with the time constant (Kp + k) / Ki = {(kp + k_loc) / ki:.0f} s"
+                )
+            ),
         )
     )
     f13 = runs["fig13"]
@@ -282,7 +419,7 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             f"holding: {hold:.3f} A rms ({100 * hold / rating:.1f} % of the {rating:g} A rating); axial load at zero deflection "
             f"{float(np.abs(slow.window('axial_force', 0.2, 1.0)).max()):.2g} N",
             hold < 0.02 * rating,
-            "the residual is the roller loop hunting one encoder count",
+            f"the leaves load the rollers with 0 N; the {1e3 * hold:.0f} mA are the roller loop hunting one encoder count",
         )
     )
     i_slow = _rms(slow.window("i_m2", 1.0, 11.0))
@@ -294,34 +431,50 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             "motor-2 current negligible at 0.1 Hz modulation, higher at 1 Hz",
             f"{i_slow:.3f} A rms at 0.1 Hz, {i_fast:.2f} A rms at 1 Hz",
             i_slow < 0.05 * rating and i_fast > 5 * i_slow,
+            f"{i_fast / i_slow:.0f} times more at 1 Hz: motor 2's inertia and losses (the leaves do no work at equilibrium)",
         )
     )
+    if sheet is None:
+        from . import datasheet as D
+
+        sheet = D.datasheet(cfg, runs=runs)
     k = fast["stiffness_zero"]
-    t_change = float(fast.t[int(np.argmax(k))] - fast.params["start"])
-    rate = np.abs(np.gradient(k, fast.t))
+    t_half = float(fast.t[int(np.argmax(k))] - fast.params["start"])
+    up, down = sheet["change_time_soft_to_stiff"], sheet["change_time_stiff_to_soft"]
     out.append(
         Claim(
             "softest-to-stiffest",
             "Fig. 13, Sec. V",
             "softest -> stiffest within 1 s",
-            f"{k.min():.1f} -> {k.max():.1f} Nm/rad in {t_change:.2f} s (1 Hz cycle)",
-            t_change <= 1.0 and k.max() / k.min() > 40,
+            f"step (motor 2 at full current): {up:.3f} s softest -> stiffest, {down:.3f} s back; "
+            f"Fig. 13b's 1 Hz schedule: {k.min():.1f} -> {k.max():.1f} Nm/rad in its half cycle, {t_half:.2f} s",
+            up <= 1.0 and k.max() / k.min() > 40,
+            f"the change time is the datasheet's step (until the stiffness stays within 2 % of the log-range); the Fig. 13b "
+            f"half cycle ({t_half:.2f} s) is set by its 1 Hz schedule, not by the actuator",
         )
     )
-    avg = (k.max() - k.min()) / t_change
+    avg, peak_rate = sheet["modulation_speed_average"], sheet["modulation_speed_peak"]
+    rate13 = float(np.max(np.abs(np.gradient(k, fast.t))))
+    speed_ok = avg >= 0.7 * 3000
     out.append(
         Claim(
             "modulation-speed",
             "Table I",
             "stiffness modulation speed ~3000 Nm/rad/s",
-            f"average {avg:.0f}, peak {rate.max():.0f} Nm/rad/s (1 Hz cycle)",
-            rate.max() >= 3000,
-            "the paper does not say how it measures speed; our average over the half cycle is lower, the peak higher",
+            f"average {avg:.0f} Nm/rad/s (range / step time, the datasheet's); peak {peak_rate:.0f}; "
+            f"Fig. 13b's schedule: average {(k.max() - k.min()) / t_half:.0f}, peak {rate13:.0f}",
+            speed_ok,
+            f"judged on the average rate (the range over the fastest softest -> stiffest change); its peak, "
+            f"{peak_rate / avg:.1f} times the average, comes at the stiff end where dk/dx_r = -3 k / x_r is steepest",
         )
     )
     f14 = runs["fig14"]
     en = {m: A.modulation_energy(f14[(m, None)]) for m in ("soft", "stiff")}
+    torque = {m: float(np.abs(f14[(m, None)].window("tau_s", 2.0, 4.0)).mean()) for m in ("soft", "stiff")}
+    defl = {m: float(np.abs(f14[(m, None)].window("deflection", 2.0, 4.0)).mean()) for m in ("soft", "stiff")}
+    equal = abs(torque["soft"] - torque["stiff"]) < 0.1 * max(torque.values())
     peak = f14[("soft", None)].config["motor2.current_peak"]
+    bounded = en["soft"].max_current < peak and en["stiff"].max_current < peak
     out.append(
         Claim(
             "fig14-bounded",
@@ -329,10 +482,14 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             "10 % stiffness modulation off equilibrium with bounded motor-2 current, larger in soft mode",
             f"max |i_m2| soft {en['soft'].max_current:.2f} A, stiff {en['stiff'].max_current:.2f} A (limit {peak:g} A); "
             f"rms soft {en['soft'].rms_current:.2f} A, stiff {en['stiff'].rms_current:.2f} A",
-            en["soft"].max_current < peak and en["stiff"].max_current < peak and en["soft"].rms_current > en["stiff"].rms_current,
-            "at equal output torque (5 Nm), as in the paper; the soft mode deflects more",
+            bounded and en["soft"].rms_current > en["stiff"].rms_current and equal,
+            f"output torque soft {torque['soft']:.2f} Nm, stiff {torque['stiff']:.2f} Nm "
+            + ("(equal within 10 %, as the paper compares)" if equal else "(NOT equal: the comparison is not the paper's)")
+            + f"; the same torque needs {defl['soft'] / defl['stiff']:.0f} times the deflection in soft mode "
+            f"({defl['soft']:.3f} vs {defl['stiff']:.4f} rad), and the axial roller force grows with it",
         )
     )
+    ratio = {m: en[m].electrical / en[m].stored_mean for m in en}
     out.append(
         Claim(
             "fig15-energy",
@@ -340,8 +497,10 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             "energy cost of stiffness modulation is low and higher in soft mode (larger deflection)",
             f"motor-2 electrical energy over 2 s: soft {en['soft'].electrical:.3f} J vs {en['soft'].stored_mean:.3f} J stored; "
             f"stiff {en['stiff'].electrical:.4f} J vs {en['stiff'].stored_mean:.4f} J stored",
-            en["soft"].electrical > en["stiff"].electrical and en["soft"].electrical < en["soft"].stored_mean,
-            "stiff mode spends ~0.6x its (tiny) stored energy; in absolute terms it is 20x less than soft",
+            en["soft"].electrical > en["stiff"].electrical and en["soft"].electrical < en["soft"].stored_mean and equal,
+            f"at equal output torque ({torque['soft']:.2f} / {torque['stiff']:.2f} Nm): soft spends "
+            f"{en['soft'].electrical / max(en['stiff'].electrical, 1e-12):.0f} times the stiff mode's energy; relative to the "
+            f"stored energy: soft {ratio['soft']:.2f}, stiff {ratio['stiff']:.2f}",
         )
     )
     vs = vsam or Vsam(slow.config)
@@ -353,22 +512,152 @@ def evaluate_claims(runs, side, vsam=None) -> list[Claim]:
             "stiffness 21 (soft) to 985 Nm/rad (stiff), ~20 to ~1000",
             f"{lo:.1f} to {hi:.1f} Nm/rad at zero deflection",
             abs(lo - 21) < 1 and abs(hi - 985) < 10,
+            f"a {hi / lo:.0f}x range from the roller travel",
         )
     )
-    lim = math.degrees(slow.config["vsam.deflection_limit"])
+    lim = slow.config["vsam.deflection_limit"]
+    k_ok, safe_stiff = _safe_range(vs, slow.config, lim)
     x_stiff = slow.config["rollers.min"]
-    safe = math.degrees(float(vs.safe_deflection(x_stiff)))
+    full = math.degrees(safe_stiff) >= math.degrees(lim) - 0.5
     out.append(
         Claim(
             "deflection-range",
             "Table I",
             "deflection range +-25 deg",
-            f"hard stop at +-{lim:.1f} deg; safe deflection at the stiffest setting +-{safe:.1f} deg",
-            abs(lim - 25) < 0.5,
-            f"the full range is safe only in soft settings; at the stiffest the leaf stress reaches yield at {safe:.1f} deg "
-            f"({vs.safe_deflection_reason(x_stiff)})",
+            f"hard stop at +-{math.degrees(lim):.1f} deg; safe deflection (leaves below yield) +-{math.degrees(lim):.1f} deg "
+            "up to "
+            f"{k_ok:.0f} Nm/rad, +-{math.degrees(safe_stiff):.1f} deg at the stiffest setting",
+            full,
+            (
+                "every setting deflects to the stop safely"
+                if full
+                else f"judged on the safe deflection: the full +-{math.degrees(lim):.0f} deg holds only up to {k_ok:.0f} "
+                "Nm/rad; at "
+                f"the stiffest setting the leaves reach their limit at {math.degrees(safe_stiff):.1f} deg "
+                f"({vs.safe_deflection_reason(x_stiff)}); the hard stop alone would say it holds"
+            ),
         )
     )
+    return out
+
+
+#: The catalogue's speed-torque lines at the nominal voltage (docs/catalogue.md sections 1 and 2):
+#: no-load speed (rpm), stall torque (Nm), nominal voltage (V), part.
+CATALOGUE_LINES = {
+    1: {"name": "maxon EC 90 flat 90 W, 48 V", "part": "244879", "no_load_rpm": 2080.0, "stall_torque": 4.53, "voltage": 48.0},
+    2: {"name": "maxon EC 60 flat 150 W, 24 V", "part": "625858", "no_load_rpm": 4300.0, "stall_torque": 4.3, "voltage": 24.0},
+}
+
+
+def motor_spin_ups(simulator: Simulator) -> dict:
+    """Each motor driven at its driver's peak current from rest, so that it runs up its speed-torque
+    line: motor 1 in torque mode (the set-point above the peak current) turning gear and link freely
+    for 0.4 s (the rollers held at the stiffest setting); motor 2 driving the rollers from the soft
+    to the stiff end at zero deflection (a roller step, the PID saturated until it brakes). Returns
+    ``{1: SimResult, 2: SimResult}``."""
+    sim = simulator
+    c = sim.config
+    big = 2.0 * c["gear.ratio"] * c["motor1.torque_constant"] * c["motor1.current_peak"]
+    r1 = sim.run("torque", 0.4, reference=big, stiffness=985.0)
+    x_soft, x_stiff = c["rollers.max"] - 2e-5, c["rollers.min"] + 2e-5
+    r2 = sim.run("gear_position", 0.4, motor2_mode="roller", stiffness=profiles.step(0.05, x_stiff, x_soft))
+    return {1: r1, 2: r2}
+
+
+def motor_curves(simulator: Simulator, runs: dict, spin: dict | None = None) -> dict:
+    """The data of :func:`vssea.figures.speed_torque` and of the motor claims, per motor: the
+    catalogue line (:data:`CATALOGUE_LINES`), the model's line ``kt min(I, (V - w / k_n) / R)`` at the
+    nominal voltage and at the driver's largest output voltage (``output_voltage_ratio *
+    supply_voltage``), the simulated spin-up (:func:`motor_spin_ups`; motor speed and ``kt i`` of the
+    tick's mean current) and operating points of paper experiments (Fig. 11 for motor 1, Fig. 13 for
+    motor 2)."""
+    c = simulator.config
+    spin = spin or motor_spin_ups(simulator)
+    out = {}
+    for m in (1, 2):
+        kt, res = c[f"motor{m}.torque_constant"], c[f"motor{m}.resistance"]
+        kn = c[f"motor{m}.speed_constant"]
+        peak, cont = c[f"motor{m}.current_peak"], c[f"motor{m}.current_continuous"]
+        v_max = c[f"motor{m}.output_voltage_ratio"] * c[f"motor{m}.supply_voltage"]
+        cat = dict(CATALOGUE_LINES[m])
+        cat["no_load_speed"] = cat["no_load_rpm"] * 2 * math.pi / 60
+        u_n = cat["voltage"]
+
+        def line(w, v=u_n, i_max=math.inf, kt=kt, res=res, kn=kn):
+            return kt * np.clip(np.minimum((v - np.asarray(w) / kn) / res, i_max), 0.0, None)
+
+        def envelope(w, v=v_max, i_max=peak, line=line):
+            return line(w, v, i_max)
+
+        r = spin[m]
+        n = c["gear.ratio"] if m == 1 else 1.0
+        w_run = (r["w_g"] * n) if m == 1 else r["w_m2"]
+        i_run = r[f"i_m{m}"]
+        # The tick's mean current against the tick's mean speed (the speed changes over the tick),
+        # motoring (current and speed alike), once the current loop has reached its set-point (5 ms
+        # after the set-point jumped to the peak).
+        w_mid = 0.5 * (w_run[:-1] + w_run[1:])
+        started = np.flatnonzero(np.abs(r[f"i_m{m}_ref"]) >= 0.999 * peak)
+        t0 = r.t[started[0]] + 5e-3 if started.size else math.inf
+        saturated = np.abs(r[f"i_m{m}_ref"][:-1]) >= 0.999 * peak
+        motoring = (i_run[:-1] * w_mid > 0) & (r.t[:-1] >= t0) & saturated
+        w_mid, i_run = np.abs(w_mid), np.abs(i_run)
+        op = {}
+        if m == 1:
+            for key in (("stiff", "fast"), ("stiff", "slow")):
+                rr = runs["fig11"][key]
+                op[f"Fig. 11 {key[0]} {key[1]}"] = (np.abs(rr["w_g"] * n), np.abs(kt * rr["i_m1"]))
+        else:
+            rr = runs["fig13"][(None, "fast")]
+            op["Fig. 13b"] = (np.abs(rr["w_m2"]), np.abs(kt * rr["i_m2"]))
+        out[m] = {
+            "catalogue": cat,
+            "model": {
+                "kt": kt,
+                "peak": peak,
+                "continuous": cont,
+                "v_max": v_max,
+                "stall_torque_nominal": kt * u_n / res,
+                "no_load_speed_nominal": u_n * kn,
+                "no_load_speed_supply": v_max * kn,
+                "gradient": res / kt**2,
+                "line_nominal": line,
+                "envelope": envelope,
+            },
+            "spin_up": {
+                "speed": w_mid[motoring],
+                "torque": kt * i_run[:-1][motoring],
+                "model": envelope(w_mid[motoring]),
+                "run": r,
+            },
+            "operating": op,
+        }
+    return out
+
+
+def fig7_modulation_runs(simulator: Simulator, modulations=(0.9, 0.7), deflections=(0.02, 0.05, 0.08), k0: float = 300.0) -> dict:
+    """Fig. 7b, c as runs: the link held against a rigid wall at 0 and the gear by Eq. 12 at ``-q`` (so
+    the deflection is ``q``, rad), and motor 2 in stiffness control at the deflection: the local
+    stiffness at the measured deflection goes from ``k0`` (Nm/rad) to ``(1 - m) k0`` and back as one
+    (1 - cos) cycle of 2 s from 0.5 s. Each result also carries ``sdm_stiffness``: the small deflection
+    model's Eq. 9 at the run's roller position and deflection. Returns ``{(m, q): SimResult}``."""
+    from .mechanics import Vsam
+
+    vs = Vsam(simulator.config)
+    out = {}
+    for m in modulations:
+        for q in deflections:
+            r = simulator.run(
+                "gear_position",
+                3.0,
+                reference=-q,
+                initial={"gear": -q},
+                motor2_mode="stiffness_at_deflection",
+                stiffness=profiles.one_minus_cos(-0.5 * m * k0, 0.5, offset=k0, start=0.5, cycles=1.0),
+                wall={"angle": 0.0, "stiffness": 1e5, "damping": 100.0, "side": "below"},
+            )
+            r.channels["sdm_stiffness"] = np.asarray(vs.sdm_stiffness(r["x_r"], r["deflection"]), dtype=float)
+            out[(m, q)] = r
     return out
 
 
@@ -458,19 +747,43 @@ def _sensitivity_blocks(rows: list[dict], chosen: float, figure: str | None) -> 
         "before its load), linear trend removed; 'rejects' as in claim fig10-stiff, 'does not settle' = steady "
         "oscillation above 0.05 rad p-p.",
     )
+    lo_rows = [r for r in rows if ok and r["relative_damping"] < min(ok)]
+    hi_rows = [r for r in rows if ok and r["relative_damping"] > max(ok)]
+    below = (
+        "below it the stiff loop does not hold its load either"
+        if any(not r["stiff_rejects"] for r in lo_rows)
+        else ("below it the soft loop still cycles and the stiff loop still holds" if lo_rows else "")
+    )
+    above = "above it the soft loop settles and would reject loads, unlike the paper's" if hi_rows else ""
+    vib = [r["relative_damping"] for r in rows if r["soft_transient"] > 0.05]
+    lin_stiff = [r["relative_damping"] for r in rows if r["stiff_closed_loop_damping"] < 0 and r["stiff_rejects"]]
     text = (
         "Eq. 13 feeds back the link, on the far side of the spring: its derivative term gives the spring mode a negative "
-        "damping of about Kd J_l / J_g (95 x 0.03 / 3.25 = 0.88 Nm s/rad), whatever the stiffness. Only the relative "
+        "damping of about Kd J_l / J_g (95 x 0.03 / 3.25 = 0.88 Nm s/rad), whatever the stiffness. The relative "
         "damping between gear and link (`vsam.relative_damping`: roller and leaf friction, the harmonic drive; the "
         "paper gives no value) counters it, so this one number decides Fig. 10. The paper shows a stable stiff loop "
         "that rejects 10 Nm (Fig. 10a) and a soft loop whose transient is 'degraded by large vibrations' and which has "
-        "'robust stability problems' (Fig. 10b, Sec. IV-A). The transient vibrates at every value of the sweep (the "
-        "soft loop saturates motor 1 on the pi/2 step); what b_rel decides is whether the loops settle. In the model "
-        f"the stiff loop is stable and the soft one does not settle for b_rel from {window}: below, the stiff loop is "
-        "unstable too; above, the soft loop settles and would reject loads, unlike the paper's. The configured "
-        f"{chosen:g} Nm s/rad lies {'inside' if chosen in ok else 'outside'} that window (MODEL_NOTES' estimate: 1-2 "
-        "Nm s/rad). No value gives the paper's load threshold ('less than 1 Nm'): the soft loop's stability does not "
-        "depend on the load in the model (claim fig10-soft-threshold)."
+        "'robust stability problems' (Fig. 10b, Sec. IV-A). "
+        + (
+            f"The soft transient vibrates (above 0.05 rad p-p from 1.5 to 3 s) for b_rel in {', '.join(f'{v:g}' for v in vib)} "
+            "Nm s/rad. "
+            if vib
+            else "The soft transient does not vibrate at any value of the sweep. "
+        )
+        + f"In the model the stiff loop rejects its load and the soft one does not settle for b_rel from {window}"
+        + (f"; {below}" if below else "")
+        + (f"; {above}" if above else "")
+        + ". "
+        + (
+            f"The linearised loop (continuous, no gear loss) calls the stiff mode unstable at "
+            f"{', '.join(f'{v:g}' for v in lin_stiff)} Nm s/rad where the simulated one holds: the gear's load-dependent "
+            "loss, which the linearisation leaves out, damps the gear heavily at the small speeds of these oscillations. "
+            if lin_stiff
+            else ""
+        )
+        + f"The configured {chosen:g} Nm s/rad lies {'inside' if chosen in ok else 'outside'} that window. No value gives "
+        "the paper's load threshold ('less than 1 Nm'): the soft loop's stability does not depend on the load in the "
+        "model (claim fig10-soft-threshold)."
     )
     blocks = [("h2", "Sensitivity: the relative (VSAM) damping"), ("p", text), ("table", table)]
     if figure:
@@ -506,6 +819,11 @@ _FIGURE_CAPTIONS = {
     "fig13.png": "Fig. 13: stiffness modulation at equilibrium, 0.1 / 1 Hz.",
     "fig14.png": "Fig. 14: 10 % stiffness modulation at a non-equilibrium position, stiff / soft.",
     "fig15.png": "Fig. 15: energy of the stiffness modulation against the energy stored in the springs.",
+    "motors_speed_torque.png": "The motors' speed-torque lines: the catalogue's at the nominal voltage, the model's at the "
+    "nominal voltage and at the driver's output voltage with its current limits, the simulated spin-up at the peak current, "
+    "and where the paper's experiments run.",
+    "fig7bc_stiffness_modulation.png": "Fig. 7b, c: 90 % and 70 % stiffness modulation at three deflections, by stiffness "
+    "control at the deflection (the map's inverse in both arguments).",
     "datasheet_families.png": "Datasheet: torque-deflection and stiffness-deflection families.",
     "datasheet_energy.png": "Datasheet: energy to change stiffness per step, and power to hold it over deflection.",
 }
@@ -599,6 +917,81 @@ _SENSITIVITY_UNITS = {
 }
 
 
+def motor_claims(curves: dict, config) -> list[Claim]:
+    """The motors against their catalogues and the paper's Sec. II-A output figures, from the spin-up
+    runs (:func:`motor_curves`)."""
+    out = []
+    for m in (1, 2):
+        c = curves[m]
+        cat, mod, spin = c["catalogue"], c["model"], c["spin_up"]
+        grad_cat = cat["stall_torque"] / cat["no_load_speed"]
+        stall_dev = mod["stall_torque_nominal"] / cat["stall_torque"] - 1
+        slope_dev = (1 / mod["gradient"]) / grad_cat - 1
+        n0_dev = mod["no_load_speed_nominal"] / cat["no_load_speed"] - 1
+        fit = float(np.max(np.abs(spin["torque"] - spin["model"]))) / (mod["kt"] * mod["peak"])
+        ok = abs(stall_dev) < 0.01 and abs(n0_dev) < 0.03 and fit < 0.02
+        out.append(
+            Claim(
+                f"motor{m}-line",
+                f"catalogue ({cat['name']}, {cat['part']})",
+                f"speed-torque line at {cat['voltage']:g} V: stall {cat['stall_torque']:g} Nm, no load "
+                f"{cat['no_load_rpm']:.0f} rpm",
+                f"model at {cat['voltage']:g} V: stall {mod['stall_torque_nominal']:.3f} Nm ({100 * stall_dev:+.2f} %), no load "
+                f"{mod['no_load_speed_nominal'] * 60 / (2 * math.pi):.0f} rpm ({100 * n0_dev:+.1f} %), slope "
+                f"{100 * slope_dev:+.1f} %; "
+                f"simulated spin-up within {100 * fit:.2f} % of the model's envelope",
+                ok,
+                f"the catalogue's no-load speed includes the no-load friction and its rounded speed constant; the driver's "
+                f"{mod['v_max']:.2f} V and {mod['peak']:g} A bound the motor below that line",
+            )
+        )
+    r1 = curves[1]["spin_up"]["run"]
+    peak = config["motor1.current_peak"]
+    i, w = r1["i_m1"], r1["w_g"]
+    # The knee: the first tick after the current reached the peak where the back-EMF cuts it.
+    at_peak = np.flatnonzero(i >= 0.99 * peak)
+    after = np.flatnonzero((np.arange(len(i)) > (at_peak[0] if at_peak.size else 0)) & (i < 0.99 * peak))
+    knee = int(after[0]) if after.size else len(i) - 1
+    w_knee, w_top = float(w[knee]), float(np.max(w))
+    torque = config.peak_output_torque
+    ok = abs(torque / 100.0 - 1) < 0.1 and abs(w_knee / (math.pi / 2) - 1) < 0.25
+    out.append(
+        Claim(
+            "output-torque-speed",
+            "Sec. II-A",
+            "~100 Nm output torque and ~pi/2 rad/s output speed (EC 90 flat, 1:100 harmonic drive)",
+            f"driving torque at the peak current N kt I eta = {torque:.1f} Nm up to {w_knee:.2f} rad/s at the output "
+            f"(where the back-EMF starts to cut the current); {w_top:.2f} rad/s at no load",
+            ok,
+            f"motor 1 at {config['motor1.supply_voltage']:g} V supply ({config['motor1.output_voltage_ratio'] * 100:.0f} % "
+            "usable) and "
+            f"{peak:g} A; the gear loses {100 * (1 - config['gear.efficiency']):.0f} % of the torque it transmits while driving",
+        )
+    )
+    return out
+
+
+def fig7_summary(runs7: dict) -> str:
+    """The text under Fig. 7b, c, from its runs."""
+    parts = []
+    for (m, q), r in sorted(runs7.items()):
+        sel = r.t > 0.3
+        err = float(np.max(np.abs(r["stiffness"][sel] / r["ref_stiffness"][sel] - 1)))
+        zero = float(np.max(np.abs(r["stiffness_zero"][sel] / r["stiffness"][sel] - 1)))
+        sdm = float(np.max(np.abs(r["sdm_stiffness"][sel] / r["stiffness"][sel] - 1)))
+        parts.append(
+            f"{100 * m:.0f} % at {q:g} rad: local stiffness within {100 * err:.2f} % of its reference; the zero-deflection "
+            f"stiffness of the same roller differs by up to {100 * zero:.1f} %, the SDM (Eq. 9) by {100 * sdm:.1f} %"
+        )
+    return (
+        "Stiffness control at the deflection (motor 2 targets the local stiffness d tau_s / dq at the measured deflection "
+        "through the map's inverse in both arguments): the link is held against a rigid wall and the gear by Eq. 12, the "
+        "stiffness modulated by 90 % and 70 % as one (1 - cos) cycle. " + "; ".join(parts) + ". A loop targeting the "
+        "zero-deflection stiffness would miss the local stiffness by that difference, and one built on the small deflection "
+        "model by the SDM's."
+    )
+
+
 def reproduce(
     out: str | os.PathLike,
     *,
@@ -607,23 +1000,28 @@ def reproduce(
     sensitivity=SENSITIVITY_DAMPING,
 ) -> dict:
     """Run everything and write it into ``out``: the runs (``runs/*.csv.gz`` + ``.json``), Figs. 9-15
-    (``figN.png``), the mechanism figures (Figs. 5c, 7, 8), the datasheet (:func:`vssea.datasheet.write`),
-    the relative-damping sensitivity (``sensitivity_relative_damping.csv`` / ``.png``; ``sensitivity``:
-    the values, Nm s/rad, ``()`` to skip) and the report as ``report.md`` and ``report.html``
-    (self-contained: figures embedded as PNG, each linked to its file).
+    (``figN.png``), the mechanism figures (Figs. 5c, 7, 8), Fig. 7b, c as stiffness-control runs
+    (``fig7bc_stiffness_modulation.png``), the motors' speed-torque lines (``motors_speed_torque.png``),
+    the datasheet (:func:`vssea.datasheet.write`), the relative-damping sensitivity
+    (``sensitivity_relative_damping.csv`` / ``.png``; ``sensitivity``: the values, Nm s/rad, ``()`` to
+    skip) and the report as ``report.md`` and ``report.html`` (self-contained: figures embedded as PNG,
+    each linked to its file).
 
     Returns ``{"claims", "report", "html", "figures", "runs", "datasheet", "sensitivity"}``.
     """
+    import matplotlib.pyplot as plt
+
     from . import datasheet as D
-    from .figures import relative_damping_figure, write_experiment_figures
+    from .figures import fig7_modulation, relative_damping_figure, speed_torque, write_experiment_figures
     from .mechanics import Vsam
     from .plots import write_mechanics_figures
+    from .results import Run
 
     out = os.fspath(out)
     os.makedirs(os.path.join(out, "runs"), exist_ok=True)
     sim = simulator or Simulator()
     cfg = sim.config
-    total = sum(len(e.panels()) for n, e in E.EXPERIMENTS.items() if n != "fig15") + len(SIDE_RUNS) + len(sensitivity) + 1
+    total = sum(len(e.panels()) for n, e in E.EXPERIMENTS.items() if n != "fig15") + len(side_specs(cfg)) + len(sensitivity) + 3
     bar = _bar(total, progress)
     runs, side = run_all(sim, progress=lambda label: bar.update(1))
     saved = []
@@ -636,10 +1034,32 @@ def reproduce(
         saved.append(r.save(os.path.join(out, "runs", key), compress=True)[1])
     mechanism = write_mechanics_figures(Vsam(cfg), out, sim.map)
     experiments = write_experiment_figures(runs, out)
-    claims = evaluate_claims(runs, side)
     sheet = D.datasheet(cfg, simulator=sim, runs=runs)
     sheet_files = D.write(sheet, out, map=sim.map)
     bar.update(1)
+    spin = motor_spin_ups(sim)
+    curves = motor_curves(sim, runs, spin)
+    for m, r in spin.items():
+        saved.append(
+            Run.from_sim(r, cfg, experiment=f"motor{m}_spin_up").save(
+                os.path.join(out, "runs", f"motor{m}_spin_up"), compress=True
+            )[1]
+        )
+    motors_fig = os.path.join(out, "motors_speed_torque.png")
+    fig = speed_torque(curves)
+    fig.savefig(motors_fig, dpi=90)
+    plt.close(fig)
+    bar.update(1)
+    runs7 = fig7_modulation_runs(sim)
+    fig7_fig = os.path.join(out, "fig7bc_stiffness_modulation.png")
+    fig = fig7_modulation(runs7)
+    fig.savefig(fig7_fig, dpi=90)
+    plt.close(fig)
+    for (m, q), r in runs7.items():
+        key = f"fig7_modulation_{round(100 * m)}_{q:g}"
+        saved.append(Run.from_sim(r, cfg, experiment=key).save(os.path.join(out, "runs", key), compress=True)[1])
+    bar.update(1)
+    claims = evaluate_claims(runs, side, sheet=sheet) + motor_claims(curves, cfg)
     sens = relative_damping_sensitivity(cfg, sensitivity, progress=lambda label: bar.update(1), map=sim.map)
     bar.close()
     sens_fig = None
@@ -649,8 +1069,10 @@ def reproduce(
             sens, os.path.join(out, "sensitivity_relative_damping.png"), cfg["vsam.relative_damping"]
         )
     held = sum(c.holds for c in claims)
+    not_held = [c.id for c in claims if not c.holds]
     sheet_figs = [p for p in sheet_files if p.endswith(".png")]
     tables = D.tables(sheet)
+    feas = feasible_fig11(cfg)
     blocks = [
         ("h1", "vssea: reproduction of Sariyildiz et al., Section IV"),
         (
@@ -661,19 +1083,31 @@ def reproduce(
         ),
         (
             "p",
-            f"**{held} of {len(claims)} claims hold in the model.** Those that do not are explained in the note column and in "
-            "`docs/dynamics.md` section 6.",
+            "The motors are electrical machines behind their drivers: motor 1 (EC 90 flat, 48 V supply) reaches "
+            f"{feas['reach']:.2f} rad/s at the output before its back-EMF uses the driver's voltage, and the harmonic drive "
+            f"loses {100 * (1 - cfg['gear.efficiency']):.0f} % of the torque it transmits while driving. Where a paper "
+            "trajectory "
+            f"is beyond that reach, the claim is judged where motor 1 can follow (1 Hz with K = {feas['fast_amplitude']:g} rad; "
+            f"2 pi at {feas['slow_frequency']:g} Hz) and the paper's case is shown beside it.",
+        ),
+        (
+            "p",
+            f"**{held} of {len(claims)} claims hold in the model.**"
+            + (f" Those that do not ({', '.join(not_held)}) are explained in the note column." if not_held else ""),
         ),
         ("h2", "Claims"),
         ("table", _claims_table(claims)),
         ("h2", "Datasheet (Grioli et al. 2015) and the paper's Table I row"),
         *[("table", t) for t in tables],
         *[("figure", p, _FIGURE_CAPTIONS[os.path.basename(p)]) for p in sheet_figs],
+        ("h2", "The motors: speed-torque lines"),
+        ("figure", motors_fig, _FIGURE_CAPTIONS["motors_speed_torque.png"]),
     ]
     if sens:
         blocks += _sensitivity_blocks(sens, cfg["vsam.relative_damping"], sens_fig)
     blocks += [("h2", "Figures: the mechanism (Section III)")]
     blocks += [("figure", p, _FIGURE_CAPTIONS[os.path.basename(p)]) for p in mechanism]
+    blocks += [("figure", fig7_fig, _FIGURE_CAPTIONS["fig7bc_stiffness_modulation.png"]), ("p", fig7_summary(runs7))]
     blocks += [("h2", "Figures: the experiments (Section IV)")]
     blocks += [("figure", p, _FIGURE_CAPTIONS[os.path.basename(p)]) for p in experiments]
     report = os.path.join(out, "report.md")
@@ -682,7 +1116,7 @@ def reproduce(
     page = os.path.join(out, "report.html")
     with open(page, "w") as f:
         f.write(_html(blocks, "vssea: reproduction of Sariyildiz et al."))
-    figures = mechanism + experiments + sheet_figs + ([sens_fig] if sens_fig else [])
+    figures = mechanism + [fig7_fig, motors_fig] + experiments + sheet_figs + ([sens_fig] if sens_fig else [])
     return {
         "claims": claims,
         "report": report,

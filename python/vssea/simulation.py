@@ -470,7 +470,8 @@ def _fig13(frequency: float):
 
 def _fig14(k: float, mid: float):
     def build(sim: Simulator) -> dict:
-        dq = -_deflection_for_torque(sim, k, 5.0)
+        # 5 Nm in both modes: the deflection of 5 Nm plus the P offset 5 Nm / Kp (Eq. 14, Kp = 2500).
+        dq = -(_deflection_for_torque(sim, k, 5.0) + 5.0 / 2500.0)
         return {
             "mode": "deflection",
             "duration": 4.0,

@@ -18,8 +18,8 @@ use vssea_core::ActuatorConfig;
 mod busy;
 use busy::busy_scenario;
 
-const GOLDEN_LOOP: u64 = 0x5920_05bc_1b33_93ed;
-const GOLDEN_WITH_MAP: u64 = 0x2a8d_3aee_0be7_7ec0;
+const GOLDEN_LOOP: u64 = 0xd8c8_a6c9_82a5_a624;
+const GOLDEN_WITH_MAP: u64 = 0x8744_96f4_e34b_1471;
 
 /// FNV-1a over the little-endian bytes of each value's bit pattern.
 fn fnv1a(data: &[f64]) -> u64 {

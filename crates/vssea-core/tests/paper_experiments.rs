@@ -475,13 +475,15 @@ fn fig13_stiffness_modulation_at_equilibrium() {
 
 /// Fig. 14 (and 15): 10 % stiffness modulation while the deflection is regulated against the
 /// wall, at the same output torque (5 Nm) in soft and stiff mode (between k and 1.1 k soft,
-/// 0.9 k and k stiff: the ends of the travel). Motor 2's current stays
+/// 0.9 k and k stiff: the ends of the travel): the deflection reference is the deflection of
+/// 5 Nm plus Eq. 14's P offset, 5 Nm / Kp, so both modes settle at 5 Nm. Motor 2's current stays
 /// bounded and is larger in soft mode (larger deflection, larger axial roller force); so is its
 /// energy.
 #[test]
 fn fig14_modulation_away_from_equilibrium() {
     let case = |k: f64, mid: f64| {
-        let dq = -deflection_for_torque(k, 5.0);
+        let kp = vssea_core::control::DEFLECTION_GAINS.kp;
+        let dq = -(deflection_for_torque(k, 5.0) + 5.0 / kp);
         let mut sc = Scenario::new(&cfg(), Mode::Deflection, 4.0);
         sc.reference = Profile::Ramp {
             start: 0.0,
@@ -499,6 +501,12 @@ fn fig14_modulation_away_from_equilibrium() {
         };
         sc.wall = Some(wall());
         let r = sim(&sc);
+        let torque = window(&r, Channel::SpringTorque, 1.5, 2.0);
+        let mean = torque.iter().sum::<f64>() / torque.len() as f64;
+        assert!(
+            (mean.abs() - 5.0).abs() < 0.25,
+            "k {k}: output torque {mean} Nm before the modulation"
+        );
         let i = window(&r, Channel::Current2, 2.0, 4.0);
         let e = r.get(Channel::Motor2Electrical);
         (rms(&i), max_abs(&i), e[r.ticks - 1] - e[2000], r)

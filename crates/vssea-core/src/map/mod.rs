@@ -9,8 +9,13 @@
 //! Channels and where the node derivatives come from:
 //! - torque: `tau`, `dtau/dx` and `dtau/dq` (the stiffness) analytic from [`Vsam::ldm`];
 //!   the cross derivative by fourth-order finite differences of the analytic stiffness along x.
-//! - axial force: likewise.
-//! - energy `U`: all four exact, since `dU/dq = tau`, `dU/dx = -F_ax` and `d2U/dxdq = dtau/dx`.
+//! - axial force and energy (stored in the file as the model gives them, for reference): the
+//!   lookups derive both from the torque interpolant, so that the spring is conservative. The
+//!   energy is `U(x, q) = int_0^q tau(x, q') dq'` (exact, cell by cell: a column potential at the
+//!   nodes, [`TorqueMap`]) and the axial force is `F_ax = -dU/dx = -int_0^q dtau/dx dq'`: the
+//!   torque and the axial force are the gradient of one function, and the work they do along any
+//!   path is its change (`tests/energy.rs`). In the model `F_ax = -dU/dx` holds exactly, so this
+//!   reproduces the model's axial force to the torque interpolant's accuracy.
 //!
 //! The stiffness a lookup returns is the exact q-derivative of the torque interpolant, so the
 //! two are consistent (integrating the looked-up stiffness over q gives the looked-up torque).
@@ -103,8 +108,10 @@ pub struct MapView<'a> {
     /// Ball-screw transmission `eta`, m/rad (turns axial force into motor-2 torque).
     pub eta: f64,
     torque: &'a [Node],
-    energy: &'a [Node],
     safe: &'a [f64],
+    /// Per node `[U, dU/dx]`: the torque interpolant's column integral from `q = 0` (see
+    /// [`TorqueMap`]); `None`: summed on the fly (the node path, `O(nq)` per lookup).
+    potential: Option<&'a [Potential]>,
     /// Per-cell monomial coefficients of the torque and the axial force (see [`Cell2`]),
     /// derived from the nodes by [`TorqueMap`]: the fast path of [`MapView::lookup`].
     cells: Option<&'a [Cell2]>,
@@ -117,16 +124,14 @@ pub struct MapView<'a> {
 }
 
 /// Coefficients of one cell: one aligned block of 384 bytes. In local coordinates `(tx, tq)` in
-/// [0, 1]^2 the cell's energy patch `U` (cubic Hermite in x, quintic Hermite in q, see
-/// [`TorqueMap`]) gives the torque `tau = dU/dq` (cubic in `tx`, quartic in `tq`) and the axial
-/// force `F = -dU/dx` (quadratic in `tx`, quintic in `tq`); `regs[i][k] = [t_ik, a_ik]` holds the
-/// coefficients of `tx^i tq^k` in the torque (`t_i5 = 0`) and in the axial force (`a_3k = 0`),
-/// both in their units (Nm, N): the lookup reduces along x (six two-lane cubics in `tx`) and
-/// then evaluates both q polynomials in the two lanes of one register.
+/// [0, 1]^2, `regs[i][k] = [t_ik, a_ik]` holds the coefficients of `tx^i tq^k` in the torque (the
+/// bicubic Hermite interpolant of the torque nodes: `t_ik = 0` for `k > 3`) and in the axial force
+/// (`-dU/dx` of the cell's energy `U = U_0(tx) + int_0^tq tau`: quadratic in `tx`, quartic in
+/// `tq`, `a_3k = a_i5 = 0`), both in their units (Nm, N). The lookup reduces along x (six two-lane
+/// cubics in `tx`) and then evaluates both q polynomials in the two lanes of one register.
 ///
-/// Both channels being derivatives of one interpolant is what makes the plant conserve energy
-/// with the map spring (`tests/energy.rs`): the work of the torque along q and of the axial
-/// force along x is the change of the tabulated energy, exactly.
+/// The axial force being minus the x-derivative of the torque's own q-integral is what makes the
+/// plant conserve energy with the map spring (`tests/energy.rs`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(128))]
 pub struct Cell2 {
@@ -371,71 +376,112 @@ const CUBIC: [[f64; 4]; 4] = [
     [0.0, 0.0, 3.0, -2.0],
     [0.0, 0.0, -1.0, 1.0],
 ];
-/// Monomial coefficients of the quintic Hermite basis on [0, 1]: value, slope and second
-/// derivative at 0, then at 1.
-const QUINTIC: [[f64; 6]; 6] = [
-    [1.0, 0.0, 0.0, -10.0, 15.0, -6.0],
-    [0.0, 1.0, 0.0, -6.0, 8.0, -3.0],
-    [0.0, 0.0, 0.5, -1.5, 1.5, -0.5],
-    [0.0, 0.0, 0.0, 10.0, -15.0, 6.0],
-    [0.0, 0.0, 0.0, -4.0, 7.0, -3.0],
-    [0.0, 0.0, 0.0, 0.5, -1.0, 0.5],
-];
+/// Per node `[U, dU/dx]` of the map's energy: the torque interpolant's integral along its column
+/// from `q = 0`, J and J/m.
+pub type Potential = [f64; 2];
 
-/// Monomial coefficients `u[i][k]` of `tx^i tq^k` of the energy patch in cell `(i, j)`: cubic
-/// Hermite in x (the energy and `dU/dx = -F_ax` at the nodes), quintic Hermite in q (the energy,
-/// `dU/dq = tau` and `d2U/dq2 = k` at the nodes), with the cross derivatives `d2U/dxdq =
-/// dtau/dx` and `d3U/dxdq2 = dk/dx` at the nodes: the torque nodes `[tau, dtau/dx, k, dk/dx]`
-/// and the energy nodes `[U, -F_ax, ...]` hold all six. C1 in x and C2 in q across cells.
-fn energy_patch(torque: &[Node], energy: &[Node], g: &Grid, i: usize, j: usize) -> [[f64; 6]; 4] {
+/// The integral of the torque interpolant over one q-cell along a node column `x_i`, and of its
+/// x-derivative: the cubic Hermite in q of `(tau, k)` and of `(dtau/dx, dk/dx)` integrates to
+/// `h (f_0 + f_1) / 2 + h^2 (f'_0 - f'_1) / 12`.
+#[inline(always)]
+fn column_step(lo: &Node, hi: &Node, hq: f64) -> Potential {
+    let s = |f0: f64, f1: f64, d0: f64, d1: f64| 0.5 * hq * (f0 + f1) + hq * hq * (d0 - d1) / 12.0;
+    [s(lo[0], hi[0], lo[2], hi[2]), s(lo[1], hi[1], lo[3], hi[3])]
+}
+
+/// `[U, dU/dx]` at node `(i, j)`: the stored column potential, or summed over the cells below.
+#[inline(always)]
+fn potential_at(
+    torque: &[Node],
+    potential: Option<&[Potential]>,
+    g: &Grid,
+    i: usize,
+    j: usize,
+) -> Potential {
+    if let Some(p) = potential {
+        return p[i * g.nq + j];
+    }
+    let mut acc = [0.0; 2];
+    for jj in 0..j {
+        let st = column_step(&torque[i * g.nq + jj], &torque[i * g.nq + jj + 1], g.hq());
+        acc = [acc[0] + st[0], acc[1] + st[1]];
+    }
+    acc
+}
+
+/// Monomial coefficients `t[i][k]` of `tx^i tq^k` of the bicubic Hermite torque patch in cell
+/// `(i, j)` (from the torque nodes `[tau, dtau/dx, k, dk/dx]`), and the cubic `b[i]` in `tx` of
+/// the energy along the cell's lower edge (the Hermite of `[U, dU/dx]` at its two nodes).
+fn torque_patch(
+    torque: &[Node],
+    potential: Option<&[Potential]>,
+    g: &Grid,
+    i: usize,
+    j: usize,
+) -> ([[f64; 4]; 4], [f64; 4]) {
     let (hx, hq) = (g.hx(), g.hq());
-    let mut u = [[0.0; 6]; 4];
+    let mut t = [[0.0; 4]; 4];
     for ea in 0..2 {
         for eb in 0..2 {
-            let k = (i + ea) * g.nq + j + eb;
-            let (t, e) = (&torque[k], &energy[k]);
-            // (x basis, q basis, weight): value / slope in x times value / slope / curvature in q.
+            let n = &torque[(i + ea) * g.nq + j + eb];
             let terms = [
-                (2 * ea, 3 * eb, e[0]),
-                (2 * ea + 1, 3 * eb, e[1] * hx),
-                (2 * ea, 3 * eb + 1, t[0] * hq),
-                (2 * ea + 1, 3 * eb + 1, t[1] * hx * hq),
-                (2 * ea, 3 * eb + 2, t[2] * hq * hq),
-                (2 * ea + 1, 3 * eb + 2, t[3] * hx * hq * hq),
+                (2 * ea, 2 * eb, n[0]),
+                (2 * ea + 1, 2 * eb, n[1] * hx),
+                (2 * ea, 2 * eb + 1, n[2] * hq),
+                (2 * ea + 1, 2 * eb + 1, n[3] * hx * hq),
             ];
             for (bx, bq, w) in terms {
                 for (ix, cx) in CUBIC[bx].iter().enumerate() {
-                    for (iq, cq) in QUINTIC[bq].iter().enumerate() {
-                        u[ix][iq] += w * cx * cq;
+                    for (iq, cq) in CUBIC[bq].iter().enumerate() {
+                        t[ix][iq] += w * cx * cq;
                     }
                 }
             }
         }
     }
-    u
+    let mut b = [0.0; 4];
+    for ea in 0..2 {
+        let p = potential_at(torque, potential, g, i + ea, j);
+        for (ix, cx) in CUBIC[2 * ea].iter().enumerate() {
+            b[ix] += p[0] * cx;
+        }
+        for (ix, cx) in CUBIC[2 * ea + 1].iter().enumerate() {
+            b[ix] += p[1] * hx * cx;
+        }
+    }
+    (t, b)
 }
 
-/// The cell coefficients of cell `(i, j)` (see [`Cell2`]) from the node tables: the torque is
-/// the energy patch's q-derivative, the axial force minus its x-derivative.
-fn make_cell(torque: &[Node], energy: &[Node], g: &Grid, i: usize, j: usize) -> Cell2 {
-    let u = energy_patch(torque, energy, g, i, j);
-    let (ihx, ihq) = (1.0 / g.hx(), 1.0 / g.hq());
+/// The cell coefficients of cell `(i, j)` (see [`Cell2`]): the torque patch, and the axial force
+/// `-dU/dx` of `U = b(tx) + hq int_0^tq tau`.
+fn make_cell(
+    torque: &[Node],
+    potential: Option<&[Potential]>,
+    g: &Grid,
+    i: usize,
+    j: usize,
+) -> Cell2 {
+    let (t, b) = torque_patch(torque, potential, g, i, j);
+    let (ihx, hq) = (1.0 / g.hx(), g.hq());
     let mut c = Cell2 {
         regs: [[[0.0; 2]; 6]; 4],
     };
     for (ix, row) in c.regs.iter_mut().enumerate() {
         for (k, pair) in row.iter_mut().enumerate() {
-            let t = if k < 5 {
-                (k + 1) as f64 * u[ix][k + 1] * ihq
-            } else {
-                0.0
-            };
+            let tk = if k < 4 { t[ix][k] } else { 0.0 };
             let a = if ix < 3 {
-                -((ix + 1) as f64) * u[ix + 1][k] * ihx
+                let d = (ix + 1) as f64 * ihx;
+                if k == 0 {
+                    -d * b[ix + 1]
+                } else if k <= 4 {
+                    -d * hq * t[ix + 1][k - 1] / k as f64
+                } else {
+                    0.0
+                }
             } else {
                 0.0
             };
-            *pair = [t, a];
+            *pair = [tk, a];
         }
     }
     c
@@ -476,9 +522,10 @@ fn extend(v: f64, slope: f64, beyond: f64) -> f64 {
 impl<'a> MapView<'a> {
     /// A view over node tables laid out as [`TorqueMap`] stores them (`nx * nq` nodes per
     /// channel, index `i * nq + j`, and `nx` safe deflections). `None` if a size is wrong or the
-    /// grid is degenerate. The axial-force table is checked for its size only: the lookups
-    /// derive the axial force from the energy interpolant (`-dU/dx`), so that torque and axial
-    /// force are the derivatives of one function.
+    /// grid is degenerate. The axial-force and energy tables are checked for their sizes only:
+    /// the lookups derive both from the torque interpolant (its q-integral and minus that
+    /// integral's x-derivative), so that torque and axial force are the gradient of one function.
+    /// Without [`with_cells`](Self::with_cells) the column potential is summed per lookup.
     pub fn new(
         grid: Grid,
         eta: f64,
@@ -504,8 +551,8 @@ impl<'a> MapView<'a> {
             grid,
             eta,
             torque,
-            energy,
             safe,
+            potential: None,
             cells: None,
             inv_hx: 1.0 / hx,
             inv_hq: 1.0 / hq,
@@ -515,12 +562,16 @@ impl<'a> MapView<'a> {
         })
     }
 
-    /// Cell coefficients matching the nodes (see [`TorqueMap`]); `None` if the size is wrong.
-    pub fn with_cells(mut self, cells: &'a [Cell2]) -> Option<Self> {
-        if cells.len() != (self.grid.nx - 1) * (self.grid.nq - 1) {
+    /// Cell coefficients and the column potential matching the nodes (see [`TorqueMap`]); `None`
+    /// if a size is wrong.
+    pub fn with_cells(mut self, cells: &'a [Cell2], potential: &'a [Potential]) -> Option<Self> {
+        if cells.len() != (self.grid.nx - 1) * (self.grid.nq - 1)
+            || potential.len() != self.grid.len()
+        {
             return None;
         }
         self.cells = Some(cells);
+        self.potential = Some(potential);
         Some(self)
     }
 
@@ -593,7 +644,7 @@ impl<'a> MapView<'a> {
     fn coeffs(&self, c: &Cell) -> Cell2 {
         match self.cells {
             Some(cells) => cells[c.i * (self.grid.nq - 1) + c.j],
-            None => make_cell(self.torque, self.energy, &self.grid, c.i, c.j),
+            None => make_cell(self.torque, self.potential, &self.grid, c.i, c.j),
         }
     }
 
@@ -735,20 +786,21 @@ impl<'a> MapView<'a> {
         }
     }
 
-    /// Elastic energy stored in the leaves at `(x_r, q)`, J: the energy patch whose q-derivative
-    /// is the looked-up torque and whose x-derivative is minus the looked-up axial force (beyond
-    /// `q_max`, the integral of the linearly extended torque).
+    /// Elastic energy stored in the leaves at `(x_r, q)`, J: the integral from `q = 0` of the
+    /// looked-up torque, whose x-derivative is minus the looked-up axial force (beyond `q_max`,
+    /// the integral of the linearly extended torque).
     #[inline]
     pub fn energy(&self, x_r: f64, q: f64) -> f64 {
         let c = self.cell(x_r, q);
-        let u = energy_patch(self.torque, self.energy, &self.grid, c.i, c.j);
+        let (t, b) = torque_patch(self.torque, self.potential, &self.grid, c.i, c.j);
+        let hq = self.grid.hq();
         let mut v = 0.0;
-        for row in u.iter().rev() {
-            let mut r = 0.0;
-            for &coef in row.iter().rev() {
-                r = r * c.tq + coef;
-            }
-            v = v * c.tx + r;
+        for ix in (0..4).rev() {
+            // b_i + hq (t_i0 tq + t_i1 tq^2 / 2 + t_i2 tq^3 / 3 + t_i3 tq^4 / 4).
+            let r = &t[ix];
+            let integral =
+                (((r[3] * 0.25 * c.tq + r[2] / 3.0) * c.tq + r[1] * 0.5) * c.tq + r[0]) * c.tq;
+            v = v * c.tx + (b[ix] + hq * integral);
         }
         if c.beyond > 0.0 {
             let (t, k, _, _) = cell_all(&self.coeffs(&c), c.tx, c.tq);
@@ -1000,7 +1052,9 @@ pub struct TorqueMap {
     pub(crate) axial: Vec<Node>,
     pub(crate) energy: Vec<Node>,
     pub(crate) safe: Vec<f64>,
-    /// Derived from the nodes (not stored in files): the lookup's fast path.
+    /// Derived from the torque nodes (not stored in files): the column potential and the
+    /// lookup's fast path.
+    potential: Vec<Potential>,
     cells: Vec<Cell2>,
 }
 
@@ -1073,10 +1127,23 @@ impl TorqueMap {
         energy: Vec<Node>,
         safe: Vec<f64>,
     ) -> Self {
+        // The column potential: the torque interpolant integrated from q = 0 along each column.
+        let mut potential = Vec::with_capacity(grid.len());
+        for i in 0..grid.nx {
+            let mut acc = [0.0; 2];
+            for j in 0..grid.nq {
+                if j > 0 {
+                    let k = i * grid.nq + j;
+                    let st = column_step(&torque[k - 1], &torque[k], grid.hq());
+                    acc = [acc[0] + st[0], acc[1] + st[1]];
+                }
+                potential.push(acc);
+            }
+        }
         let mut cells = Vec::with_capacity((grid.nx - 1) * (grid.nq - 1));
         for i in 0..grid.nx - 1 {
             for j in 0..grid.nq - 1 {
-                cells.push(make_cell(&torque, &energy, &grid, i, j));
+                cells.push(make_cell(&torque, Some(&potential), &grid, i, j));
             }
         }
         TorqueMap {
@@ -1086,6 +1153,7 @@ impl TorqueMap {
             axial,
             energy,
             safe,
+            potential,
             cells,
         }
     }
@@ -1101,7 +1169,7 @@ impl TorqueMap {
             &self.energy,
             &self.safe,
         )
-        .and_then(|v| v.with_cells(&self.cells))
+        .and_then(|v| v.with_cells(&self.cells, &self.potential))
         .expect("an owned map's tables match its grid")
     }
 

@@ -103,6 +103,12 @@ pub struct PlantOptions {
     /// Regularisation speed of the link's Coulomb friction and of the relative (VSAM)
     /// friction, rad/s of the link and of the deflection rate. Default 0.1.
     pub link_friction_speed: f64,
+    /// Width of the transmitted torque's magnitude in the gear's loss, Nm at the output: the
+    /// loss takes `sqrt(T^2 + delta^2)` for `|T|`, smooth where `T` reverses (the teeth change
+    /// flanks). Default 1: at the default step RK4 resolves a reversal of the transmitted torque;
+    /// the gear then loses `c delta s = 0.36` Nm at zero load (a no-load running torque, below
+    /// the harmonic drive's). `docs/dynamics.md`.
+    pub gear_load_smoothing: f64,
     /// The drivers and motors (default [`MotorModel::Electrical`]).
     pub motor_model: MotorModel,
     /// Stiffness of the deflection hard stop at `+-vsam.deflection_limit`, Nm/rad.
@@ -135,6 +141,7 @@ impl Default for PlantOptions {
             spring: SpringModel::Map,
             friction_speed: 1.0,
             link_friction_speed: 0.1,
+            gear_load_smoothing: 1.0,
             motor_model: MotorModel::Electrical,
             deflection_stop_stiffness: 2e4,
             deflection_stop_damping: 250.0,
@@ -529,6 +536,8 @@ struct Params {
     /// s^2` opposing motor 1 (`s` its regularised sign; back-driven when `T s > 0`).
     g_mid: f64,
     g_half: f64,
+    /// `delta^2` of the transmitted torque's smoothed magnitude `sqrt(T^2 + delta^2)`, Nm^2.
+    g_delta2: f64,
     /// The drivers' voltage limit in acceleration units: motor `m`'s torque over its inertia
     /// stays within `[-volt_a - volt_b w, volt_a - volt_b w]` (`volt_a = kt V_max / (R J)`,
     /// `volt_b = kt / (k_n R J)`); infinite and zero for the current-source model.
@@ -628,11 +637,15 @@ impl Params {
             ];
         }
         // Motor 1 receives T / N less the gear's loss (g_mid |T| s1 + g_half T s1^2) / N: over
-        // J~_m1, `P T - M |T|` with P and M known before the lookup returns.
+        // J~_m1, `P T - M |T|` with P and M known before the lookup returns, and the magnitude
+        // smoothed, `|T| = sqrt(T^2 + delta^2)`.
         let pm = p.gij[0] * (1.0 - p.g_half * s1sq);
         let mm = p.gij[0] * p.g_mid * s1;
         let t = tau_c + tau_s;
-        let ml = [base[0] + pm * t - mm * t.abs(), base[1] + p.gij[1] * t];
+        let ml = [
+            base[0] + pm * t - mm * sqrt(t * t + p.g_delta2),
+            base[1] + p.gij[1] * t,
+        ];
         // Motor 2: kt2 i2 - tau_m2^dis - b2 w2 + eta F_ax + eta F_stop - (c2 + eta F_ax
         // c_screw(s)) s, over J_m2, with the screw friction c_screw = c_mid + c_half s ((1/eff -
         // 1) eta F when the motor drives the rollers against the leaves, w2 < 0; (1 - eff_b)
@@ -758,6 +771,12 @@ impl<'a> Plant<'a> {
             1e-9,
             1e3,
         )?;
+        check(
+            "plant.gear_load_smoothing",
+            opts.gear_load_smoothing,
+            0.0,
+            1e6,
+        )?;
         let electrical = opts.motor_model == MotorModel::Electrical;
         if electrical {
             // The voltage limit needs a winding resistance (the stall current V / R).
@@ -882,6 +901,7 @@ impl<'a> Plant<'a> {
             c_half,
             g_mid: 0.5 * (g_back + g_fwd),
             g_half: 0.5 * (g_back - g_fwd),
+            g_delta2: opts.gear_load_smoothing * opts.gear_load_smoothing,
             volt_a: [va.0, vb.0],
             volt_b: [va.1, vb.1],
             coulomb: c.vsam.relative_friction != 0.0

@@ -457,6 +457,9 @@ pub struct PlantSpec {
     /// Regularisation speed of the link's and the relative friction, rad/s (default 0.1).
     #[serde(default, deserialize_with = "opt_num")]
     pub link_friction_speed: Option<f64>,
+    /// Width of the transmitted torque's smoothed magnitude in the gear's loss, Nm (default 1).
+    #[serde(default, deserialize_with = "opt_num")]
+    pub gear_load_smoothing: Option<f64>,
     /// Driver and motor model (default `"electrical"`).
     #[serde(default)]
     pub motor_model: Option<MotorModelSpec>,
@@ -666,6 +669,7 @@ impl ScenarioSpec {
             let o = &mut sc.plant;
             o.friction_speed = p.friction_speed.unwrap_or(o.friction_speed);
             o.link_friction_speed = p.link_friction_speed.unwrap_or(o.link_friction_speed);
+            o.gear_load_smoothing = p.gear_load_smoothing.unwrap_or(o.gear_load_smoothing);
             if let Some(m) = p.motor_model {
                 o.motor_model = m.into();
             }
