@@ -410,3 +410,19 @@ def test_fig14_motor2_current_bounded_and_larger_when_soft(sim, config):
     # Equal output torque: the references add Eq. 14's P offset (5 Nm / Kp), so both modes settle at 5 Nm.
     assert abs(abs(soft["tau_s"][1999]) / 5.0 - 1) < 0.05
     assert abs(abs(stiff["tau_s"][1999]) / 5.0 - 1) < 0.05
+
+
+def test_stiffness_control_at_the_deflection_tracks_the_local_stiffness(sim):
+    """``motor2_mode="stiffness_at_deflection"``: the reference is the local stiffness at the measured
+    deflection (the map's inverse in both arguments); the zero-deflection mode sets the stiffness at
+    q = 0 instead, which at 0.08 rad differs from the local one by several percent."""
+    wall = {"angle": 0.0, "stiffness": 1e5, "damping": 100.0, "side": "below"}
+    k = profiles.one_minus_cos(-105.0, 0.5, offset=300.0, start=0.5, cycles=0.5)  # 300 -> 90 Nm/rad, smoothly
+    kw = dict(reference=-0.08, initial={"gear": -0.08}, stiffness=k, wall=wall)
+    at = sim.run("gear_position", 2.0, motor2_mode="stiffness_at_deflection", **kw)
+    zero = sim.run("gear_position", 2.0, motor2_mode="stiffness", **kw)
+    assert "unsafe_deflection" not in at.faults
+    sel = at.t > 0.3
+    assert np.max(np.abs(at["stiffness"][sel] / at["ref_stiffness"][sel] - 1)) < 5e-3
+    assert np.max(np.abs(zero["stiffness_zero"][sel] / zero["ref_stiffness"][sel] - 1)) < 5e-3
+    assert np.max(np.abs(zero["stiffness"][sel] / zero["ref_stiffness"][sel] - 1)) > 0.03

@@ -34,7 +34,7 @@ pub struct Vsam {
     pub lever_radius: f64,
     /// Deflection hard stop `|q_l - q_g|`, rad (the paper's +-25 degrees).
     pub deflection_limit: f64,
-    /// Viscous damping between gear and link (rollers, leaves), Nm s/rad. See MODEL_NOTES.
+    /// Viscous damping between gear and link (rollers, leaves), Nm s/rad (`docs/prototype.md`).
     pub relative_damping: f64,
     /// Coulomb friction torque between gear and link, Nm.
     pub relative_friction: f64,
@@ -293,7 +293,7 @@ impl ActuatorConfig {
             vsam: Vsam {
                 lever_radius: 0.035, // prototype.md "leaves": fits the EC90 frame
                 deflection_limit: 0.436_332_312_998_582_4, // 25 deg: paper Table I
-                relative_damping: 1.5, // MODEL_NOTES: 1-2 Nm s/rad relative damping
+                relative_damping: 1.5, // prototype.md "damping": 1-2 Nm s/rad, Fig. 10
                 relative_friction: 0.0, // prototype.md "friction"
             },
             rollers: Rollers {
@@ -327,7 +327,7 @@ impl ActuatorConfig {
                 backdrive_efficiency: 0.571_428_571_428_571_4, // 2 - 1/0.7: the same mesh friction
             },
             link: Link {
-                inertia: 0.03, // prototype.md "link": "a few hundredths of kg m^2" (MODEL_NOTES)
+                inertia: 0.03, // prototype.md "link": a few hundredths of kg m^2
                 viscous: 0.01, // prototype.md "friction"
                 coulomb: 0.0,  // prototype.md "friction"
             },

@@ -1438,6 +1438,81 @@ mod tests {
         assert!((k - expected).abs() <= 2.0, "{k} {expected}");
     }
 
+    /// A free motor 1 at its peak current runs up its speed-torque line: the current the driver
+    /// pushes stays at the peak until the back-EMF leaves too little voltage, then falls along
+    /// `(V - w / k_n) / R` (catalogue line), and the motor settles where that current balances its
+    /// drag; the voltage-limit fault is set.
+    #[test]
+    fn motor_runs_up_its_speed_torque_line() {
+        let mut cfg = lossless();
+        cfg.motor1.viscous = 1.3e-4;
+        let opts = PlantOptions {
+            spring: SpringModel::Linear { stiffness: 500.0 },
+            ..PlantOptions::default()
+        };
+        let mut p = Plant::new(&cfg, None, &opts, None, 1e-3, 10).unwrap();
+        let m = cfg.motor1;
+        let (v, ke, r) = (m.max_voltage(), m.back_emf_constant(), m.resistance);
+        let mut limited = false;
+        for k in 0..600 {
+            let w0 = p.state().w_m1;
+            let rep = p.step([100.0, 0.0], 0.0);
+            let w1 = p.state().w_m1;
+            limited |= rep.faults.contains(Faults::VOLTAGE_LIMIT_M1);
+            if k > 5 {
+                // The tick's mean current against the line at the tick's mean speed.
+                let w = 0.5 * (w0 + w1);
+                let line = ((v - ke * w) / r).min(m.current_peak);
+                assert!(
+                    (rep.mean_currents[0] - line).abs() < 2e-3 * m.current_peak,
+                    "tick {k}: {} A at {w} rad/s, line {line} A",
+                    rep.mean_currents[0]
+                );
+            }
+        }
+        assert!(limited);
+        // Steady state: kt i = b w with i = (V - ke w) / R.
+        let w_end = p.state().w_m1;
+        let b = cfg.motor1.viscous + cfg.gear.viscous / (cfg.gear.ratio * cfg.gear.ratio);
+        let w_ss = m.torque_constant * v / (r * b + m.torque_constant * ke);
+        assert!((w_end / w_ss - 1.0).abs() < 1e-3, "{w_end} vs {w_ss}");
+    }
+
+    /// The gear's loss: while motor 1 drives the output against a load, the torque it delivers
+    /// is `N kt I eff`; a load just below that still accelerates the gear, just above it
+    /// decelerates it (the ideal driver, so that the back-EMF plays no part).
+    #[test]
+    fn gear_delivers_its_efficiency_times_the_motor_torque_when_driving() {
+        let cfg = ActuatorConfig::paper_prototype();
+        let opts = PlantOptions {
+            spring: SpringModel::Linear { stiffness: 2e4 },
+            motor_model: MotorModel::CurrentSource,
+            current_limit: CurrentLimit::None,
+            ..PlantOptions::default()
+        };
+        let i = cfg.motor1.current_peak;
+        let capability = cfg.gear.ratio * cfg.motor1.torque_constant * i * cfg.gear.efficiency;
+        let accel = |load: f64| {
+            let mut p = Plant::new(&cfg, None, &opts, None, 1e-3, 10).unwrap();
+            // Moving forward at 0.5 rad/s, the spring wound up by the load.
+            let mut s = State::at_rest(&cfg, 0.0, -load / 2e4, 0.05);
+            s.w_m1 = 0.5 * cfg.gear.ratio;
+            s.w_l = 0.5;
+            p.set_state(s);
+            for _ in 0..50 {
+                p.step([i, 0.0], load);
+            }
+            let w0 = p.state().w_m1;
+            for _ in 0..100 {
+                p.step([i, 0.0], load);
+            }
+            p.state().w_m1 - w0
+        };
+        assert!(accel(0.99 * capability) > 0.0);
+        assert!(accel(1.01 * capability) < 0.0);
+        assert!((capability - 100.3).abs() < 0.1, "{capability}");
+    }
+
     #[test]
     fn deflection_stop_holds_the_limit() {
         let cfg = ActuatorConfig::paper_prototype();
