@@ -118,7 +118,7 @@ def test_reproduce_end_to_end(tmp_path):
     pngs = sorted(p.name for p in tmp_path.glob("*.png"))
     mechanism = ["fig5c_torque_components.png", "fig7_torque_stiffness.png", "fig8_motor2_load.png"]
     extra = ["datasheet_families.png", "datasheet_energy.png", "sensitivity_relative_damping.png"]
-    extra += ["motors_speed_torque.png", "fig7bc_stiffness_modulation.png"]
+    extra += ["motors_speed_torque.png", "fig7bc_stiffness_modulation.png", "fig11_reachable.png"]
     assert set(pngs) == {f"fig{n}.png" for n in range(9, 16)} | set(mechanism) | set(extra)
     for name in pngs:
         assert f"![{name}]({name})" in report

@@ -76,9 +76,9 @@ def fig10(runs):
     return _position_regulation(runs, ("q_l", "q_g"), "Fig. 10: link position control (Eq. 13) under load")
 
 
-def fig11(runs):
+def fig11(runs, title: str = "Fig. 11: link trajectory tracking (Eq. 13), K (1 - cos(2 pi f (t - 1)))"):
     """Fig. 11: (1 - cos) tracking: a) soft 0.1 Hz, b) soft 1 Hz, c) stiff 0.1 Hz, d) stiff 1 Hz."""
-    fig, axes = _grid(2, 2, "Fig. 11: link trajectory tracking (Eq. 13), K (1 - cos(2 pi f (t - 1)))")
+    fig, axes = _grid(2, 2, title)
     for i, mode in enumerate(("soft", "stiff")):
         for j, variant in enumerate(("slow", "fast")):
             r = runs[(mode, variant)]

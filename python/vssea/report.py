@@ -603,13 +603,20 @@ def motor_curves(simulator: Simulator, runs: dict, spin: dict | None = None) -> 
         motoring = (i_run[:-1] * w_mid > 0) & (r.t[:-1] >= t0) & saturated
         w_mid, i_run = np.abs(w_mid), np.abs(i_run)
         op = {}
+
+        def motoring_points(w, i, kt=kt):
+            # Motoring only (current with the speed): braking currents may exceed the line (the
+            # back-EMF then helps the driver), which the figure does not show.
+            sel = w * i >= 0
+            return np.abs(w[sel]), np.abs(kt * i[sel])
+
         if m == 1:
             for key in (("stiff", "fast"), ("stiff", "slow")):
                 rr = runs["fig11"][key]
-                op[f"Fig. 11 {key[0]} {key[1]}"] = (np.abs(rr["w_g"] * n), np.abs(kt * rr["i_m1"]))
+                op[f"Fig. 11 {key[0]} {key[1]}"] = motoring_points(rr["w_g"] * n, rr["i_m1"])
         else:
             rr = runs["fig13"][(None, "fast")]
-            op["Fig. 13b"] = (np.abs(rr["w_m2"]), np.abs(kt * rr["i_m2"]))
+            op["Fig. 13b"] = motoring_points(rr["w_m2"], rr["i_m2"])
         out[m] = {
             "catalogue": cat,
             "model": {
@@ -822,6 +829,8 @@ _FIGURE_CAPTIONS = {
     "motors_speed_torque.png": "The motors' speed-torque lines: the catalogue's at the nominal voltage, the model's at the "
     "nominal voltage and at the driver's output voltage with its current limits, the simulated spin-up at the peak current, "
     "and where the paper's experiments run.",
+    "fig11_reachable.png": "Fig. 11 within motor 1's reach (the runs the Fig. 11 claims are judged on): 2 pi at the "
+    "frequency, and 1 Hz at the amplitude, whose peak speed motor 1 can give.",
     "fig7bc_stiffness_modulation.png": "Fig. 7b, c: 90 % and 70 % stiffness modulation at three deflections, by stiffness "
     "control at the deflection (the map's inverse in both arguments).",
     "datasheet_families.png": "Datasheet: torque-deflection and stiffness-deflection families.",
@@ -1050,6 +1059,15 @@ def reproduce(
     fig.savefig(motors_fig, dpi=90)
     plt.close(fig)
     bar.update(1)
+    from .figures import fig11 as fig11_figure
+
+    reach_fig = os.path.join(out, "fig11_reachable.png")
+    fig = fig11_figure(
+        {(m, v): side[f"fig11_{m}_{v}_reachable"] for m in ("soft", "stiff") for v in ("slow", "fast")},
+        "Fig. 11 within motor 1's reach: the paper's trajectories at the amplitude / frequency its back-EMF allows",
+    )
+    fig.savefig(reach_fig, dpi=90)
+    plt.close(fig)
     runs7 = fig7_modulation_runs(sim)
     fig7_fig = os.path.join(out, "fig7bc_stiffness_modulation.png")
     fig = fig7_modulation(runs7)
@@ -1110,13 +1128,14 @@ def reproduce(
     blocks += [("figure", fig7_fig, _FIGURE_CAPTIONS["fig7bc_stiffness_modulation.png"]), ("p", fig7_summary(runs7))]
     blocks += [("h2", "Figures: the experiments (Section IV)")]
     blocks += [("figure", p, _FIGURE_CAPTIONS[os.path.basename(p)]) for p in experiments]
+    blocks += [("figure", reach_fig, _FIGURE_CAPTIONS["fig11_reachable.png"])]
     report = os.path.join(out, "report.md")
     with open(report, "w") as f:
         f.write(_md(blocks))
     page = os.path.join(out, "report.html")
     with open(page, "w") as f:
         f.write(_html(blocks, "vssea: reproduction of Sariyildiz et al."))
-    figures = mechanism + [fig7_fig, motors_fig] + experiments + sheet_figs + ([sens_fig] if sens_fig else [])
+    figures = mechanism + [fig7_fig, motors_fig] + experiments + [reach_fig] + sheet_figs + ([sens_fig] if sens_fig else [])
     return {
         "claims": claims,
         "report": report,
