@@ -613,7 +613,9 @@ pub fn simulated_backend<'a>(
 }
 
 /// Run scenario `sc`'s controller and references against `backend` (the convenience of the
-/// common case: [`ScenarioController`] under [`run`]).
+/// common case: [`ScenarioController`] under [`run`]). Its stiffness-at-deflection loop
+/// inverts Eq. 9; for the torque map's inverse build the controller with
+/// [`ScenarioController::new`]`(config, Some(map), sc)` and call [`run`].
 pub fn run_scenario<B: Backend + ?Sized>(
     config: &ActuatorConfig,
     sc: &Scenario<'_>,
@@ -623,7 +625,7 @@ pub fn run_scenario<B: Backend + ?Sized>(
     stop: &AtomicBool,
     observer: &mut dyn FnMut(&TickRow) -> bool,
 ) -> Result<RunLog, SetupError> {
-    let mut ctl = ScenarioController::new(config, sc)?;
+    let mut ctl = ScenarioController::new(config, None, sc)?;
     run(&mut ctl, backend, clock, opts, stop, observer)
 }
 

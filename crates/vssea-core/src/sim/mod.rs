@@ -61,6 +61,11 @@ pub struct Scenario<'a> {
     pub stiffness: Profile<'a>,
     /// External load torque `tau_l` on the link (Eq. 1), Nm.
     pub load: Profile<'a>,
+    /// Eq. 1's disturbance `tau_m1^dis` on motor 1, Nm at the motor shaft (enters as
+    /// `-tau_m1^dis`; `N` times it at the gear output).
+    pub motor1_disturbance: Profile<'a>,
+    /// Eq. 1's disturbance `tau_m2^dis` on motor 2, Nm (enters as `-tau_m2^dis`).
+    pub motor2_disturbance: Profile<'a>,
     /// Optional wall environment for force control.
     pub wall: Option<Wall>,
     /// Initial condition.
@@ -70,7 +75,7 @@ pub struct Scenario<'a> {
 impl Scenario<'_> {
     /// A scenario with the paper's gains for `mode` (see [`ControllerConfig::paper`]), 1 ms
     /// control with 10 RK4 substeps, default plant and sensor options, zero references, the
-    /// stiffest setting, no load and no wall.
+    /// stiffest setting, no load, no disturbances and no wall.
     pub fn new(config: &ActuatorConfig, mode: Mode, duration: f64) -> Self {
         Scenario {
             duration,
@@ -86,6 +91,8 @@ impl Scenario<'_> {
                     .unwrap_or(1.0),
             ),
             load: Profile::Constant(0.0),
+            motor1_disturbance: Profile::Constant(0.0),
+            motor2_disturbance: Profile::Constant(0.0),
             wall: None,
             initial: Initial::default(),
         }
@@ -153,18 +160,24 @@ channels! {
     Pid2P = "pid2_p", "Nm", "Motor-2 PID proportional term.";
     Pid2I = "pid2_i", "Nm", "Motor-2 PID integral term.";
     Pid2D = "pid2_d", "Nm", "Motor-2 PID derivative term.";
-    CurrentCmd1 = "i_m1_cmd", "A", "Motor-1 current set-point sent (a device run: 0 with a safe stop, NaN when nothing was sent).";
-    Current1 = "i_m1", "A", "Motor-1 driver output current (after limits), applied over the tick.";
-    CurrentCmd2 = "i_m2_cmd", "A", "Motor-2 current set-point sent (a device run: 0 with a safe stop, NaN when nothing was sent).";
-    Current2 = "i_m2", "A", "Motor-2 driver output current (after limits).";
-    MeasCurrent1 = "meas_i_m1", "A", "Measured motor-1 current (the driver's output over the last tick, with the sensor's noise).";
-    MeasCurrent2 = "meas_i_m2", "A", "Measured motor-2 current (the driver's output over the last tick, with the sensor's noise).";
+    CurrentCmd1 = "i_m1_cmd", "A", "Motor-1 current set-point of the controller (a device run: the set-point sent, 0 with a safe stop, NaN when nothing was sent).";
+    CurrentRef1 = "i_m1_ref", "A", "Motor-1 current-loop reference: the set-point after the driver's current limits, held over the tick.";
+    Current1 = "i_m1", "A", "Motor-1 current the driver pushed, averaged over the tick (charge / dt).";
+    CurrentCmd2 = "i_m2_cmd", "A", "Motor-2 current set-point of the controller (a device run: the set-point sent, 0 with a safe stop, NaN when nothing was sent).";
+    CurrentRef2 = "i_m2_ref", "A", "Motor-2 current-loop reference after the driver's limits.";
+    Current2 = "i_m2", "A", "Motor-2 current averaged over the tick.";
+    BackEmf1 = "emf_m1", "V", "Motor-1 back-EMF `w_m1 / k_n` at `t_k`.";
+    BackEmf2 = "emf_m2", "V", "Motor-2 back-EMF `w_m2 / k_n` at `t_k`.";
+    MeasCurrent1 = "meas_i_m1", "A", "Measured motor-1 current (the driver's current at the sample instant, with the sensor's noise).";
+    MeasCurrent2 = "meas_i_m2", "A", "Measured motor-2 current (the driver's current at the sample instant, with the sensor's noise).";
     SpringTorque = "tau_s", "Nm", "Spring torque `tau_s(q)` (on the link as `-tau_s`).";
     Stiffness = "stiffness", "Nm/rad", "Local stiffness `d tau_s / dq`.";
     StiffnessZero = "stiffness_zero", "Nm/rad", "Zero-deflection stiffness at the roller position.";
     AxialForce = "axial_force", "N", "Axial force of the leaves on the rollers (toward the free end).";
     HoldTorque = "tau_s_dis", "Nm", "Torque motor 2 needs to hold the rollers, `-eta F_ax` (Eq. 1's `tau_s^dis`).";
     Load = "tau_l", "Nm", "External load torque on the link.";
+    Disturbance1 = "tau_m1_dis", "Nm", "Eq. 1's disturbance `tau_m1^dis` on motor 1 (motor shaft).";
+    Disturbance2 = "tau_m2_dis", "Nm", "Eq. 1's disturbance `tau_m2^dis` on motor 2.";
     WallTorque = "tau_wall", "Nm", "Torque of the wall on the link.";
     StopTorque = "tau_stop", "Nm", "Torque of the deflection hard stop (acts like `tau_s`).";
     KineticEnergy = "kinetic_energy", "J", "Kinetic energy of motor 1 (with the gear), link and motor 2.";
@@ -226,12 +239,16 @@ pub(crate) fn setup<'a>(
     config: &ActuatorConfig,
     map: Option<MapView<'a>>,
     sc: &Scenario<'a>,
-) -> Result<(SimulatedHardware<'a>, ActuatorController), SetupError> {
+) -> Result<(SimulatedHardware<'a>, ActuatorController<'a>), SetupError> {
     check("scenario.duration", sc.duration, 0.0, 1e7)?;
     check("scenario.dt", sc.dt, 1e-6, 1.0)?;
     sc.reference.validate("scenario.reference")?;
     sc.stiffness.validate("scenario.stiffness")?;
     sc.load.validate("scenario.load")?;
+    sc.motor1_disturbance
+        .validate("scenario.motor1_disturbance")?;
+    sc.motor2_disturbance
+        .validate("scenario.motor2_disturbance")?;
     check("scenario.initial.gear", sc.initial.gear, -1e9, 1e9)?;
     check("scenario.initial.link", sc.initial.link, -1e9, 1e9)?;
     let ticks = sc.ticks();
@@ -254,12 +271,18 @@ pub(crate) fn setup<'a>(
     }
     let mut plant = Plant::new(config, map, &sc.plant, sc.wall, sc.dt, sc.substeps)?;
     let sensors = SensorModel::new(config, &sc.sensors, sc.dt)?;
-    let ctl = ActuatorController::new(config, &sc.controller, sc.dt)?;
-    // A motor-2 reference the rollers cannot reach is refused, not silently clamped.
+    let mut ctl = ActuatorController::new(config, &sc.controller, sc.dt)?;
+    if let Some(m) = map {
+        // The stiffness-at-deflection loop inverts the plant's own map.
+        ctl = ctl.with_map(m);
+    }
+    // A motor-2 reference the rollers cannot reach is refused, not silently clamped. At a
+    // deflection the reachable local stiffness lies inside the zero-deflection range (the
+    // springs soften), so that range is the bound both stiffness modes are checked against.
     let (lo, hi) = sc.stiffness.range(ticks as u64, sc.dt);
     let reach = match sc.controller.motor2_mode {
         Motor2Mode::Off => None,
-        Motor2Mode::Stiffness => Some(ctl.stiffness_reach()),
+        Motor2Mode::Stiffness | Motor2Mode::StiffnessAtDeflection => Some(ctl.stiffness_reach()),
         Motor2Mode::Roller => Some(ctl.roller_reach()),
     };
     if let Some((min, max)) = reach {
@@ -277,6 +300,11 @@ pub(crate) fn setup<'a>(
         None => match sc.controller.motor2_mode {
             Motor2Mode::Off => config.rollers.max,
             Motor2Mode::Stiffness => ctl.roller_for_stiffness(sc.stiffness.at(0, sc.dt)).value,
+            Motor2Mode::StiffnessAtDeflection => {
+                let q0 = sc.initial.link - sc.initial.gear;
+                ctl.roller_for_stiffness_at(sc.stiffness.at(0, sc.dt), q0, None)
+                    .value
+            }
             Motor2Mode::Roller => sc.stiffness.at(0, sc.dt).value.clamp(
                 config.rollers.min + crate::control::ROLLER_MARGIN,
                 config.rollers.max - crate::control::ROLLER_MARGIN,
@@ -284,7 +312,9 @@ pub(crate) fn setup<'a>(
         },
     };
     plant.set_state(State::at_rest(config, sc.initial.gear, sc.initial.link, x0));
-    Ok((SimulatedHardware::new(plant, sensors, sc.load), ctl))
+    let hw = SimulatedHardware::new(plant, sensors, sc.load)
+        .with_disturbances([sc.motor1_disturbance, sc.motor2_disturbance]);
+    Ok((hw, ctl))
 }
 
 /// Run `scenario` on the actuator `config` and write every channel into `out`
@@ -307,6 +337,10 @@ pub fn run_into(
     }
     let (mut hw, mut ctl) = setup(config, map, scenario)?;
     let dt = scenario.dt;
+    let ke = [
+        config.motor1.back_emf_constant(),
+        config.motor2.back_emf_constant(),
+    ];
     let mut all = Faults::NONE;
     for k in 0..n {
         let snap = hw.plant().snapshot();
@@ -356,8 +390,12 @@ pub fn run_into(
             rep.motor2.d,
             cmd.i_m1,
             step.currents[0],
+            step.mean_currents[0],
             cmd.i_m2,
             step.currents[1],
+            step.mean_currents[1],
+            st.w_m1 * ke[0],
+            st.w_m2 * ke[1],
             s.i_m1,
             s.i_m2,
             snap.spring.torque,
@@ -366,6 +404,8 @@ pub fn run_into(
             snap.spring.axial_force,
             snap.motor2_hold_torque,
             hw.last_load(),
+            hw.last_disturbances()[0],
+            hw.last_disturbances()[1],
             snap.wall_torque,
             snap.stop_torque,
             snap.kinetic_energy,
@@ -398,7 +438,7 @@ const _: () = assert!(CHANNELS.len() == Channel::FaultBits as usize + 1);
 /// its watchdog); the controller is not updated on it.
 #[derive(Clone, Copy, Debug)]
 pub struct ScenarioController<'a> {
-    ctl: ActuatorController,
+    ctl: ActuatorController<'a>,
     reference: Profile<'a>,
     stiffness: Profile<'a>,
     dt: f64,
@@ -406,14 +446,23 @@ pub struct ScenarioController<'a> {
 }
 
 impl<'a> ScenarioController<'a> {
-    /// The controller of `sc` for `config` (validated as [`run_into`] validates it).
-    pub fn new(config: &ActuatorConfig, sc: &Scenario<'a>) -> Result<Self, SetupError> {
+    /// The controller of `sc` for `config` (validated as [`run_into`] validates it); `map`
+    /// (of `config`) is what the stiffness-at-deflection loop inverts, as in [`run_into`].
+    pub fn new(
+        config: &ActuatorConfig,
+        map: Option<MapView<'a>>,
+        sc: &Scenario<'a>,
+    ) -> Result<Self, SetupError> {
         check("scenario.duration", sc.duration, 0.0, 1e7)?;
         check("scenario.dt", sc.dt, 1e-6, 1.0)?;
         sc.reference.validate("scenario.reference")?;
         sc.stiffness.validate("scenario.stiffness")?;
+        let mut ctl = ActuatorController::new(config, &sc.controller, sc.dt)?;
+        if let Some(m) = map {
+            ctl = ctl.with_map(m);
+        }
         Ok(ScenarioController {
-            ctl: ActuatorController::new(config, &sc.controller, sc.dt)?,
+            ctl,
             reference: sc.reference,
             stiffness: sc.stiffness,
             dt: sc.dt,
