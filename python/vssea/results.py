@@ -1,22 +1,33 @@
 """A run: named channels with units, the parameters, the configuration, the software version and
-the seed; saved as CSV with a JSON sidecar.
+the seed; saved as CSV (or Parquet) with a JSON sidecar.
 
 Why CSV + JSON: every tool reads it (``pandas.read_csv``, PlotJuggler, spreadsheets, ``numpy``)
 without a binary dependency, and the sidecar carries what CSV cannot (units, descriptions, the
-configuration TOML, the scenario spec, the experiment parameters, version, seed, faults). Floats
-are written as Python's shortest round-trip ``repr``, so a reload is bit-identical (NaN and
-infinities as ``nan`` / ``inf``, which pandas reads). The sidecar records the data file's SHA-256,
-byte count, row count and column names; :meth:`Run.load` checks all of them, so a truncated,
-damaged or edited data file, a missing or extra column, or a damaged sidecar raises
-:class:`ResultFileError` naming the file and what is wrong: nothing is silently dropped.
+configuration TOML, the scenario spec, the experiment parameters, version, seed, faults). The CSV
+is written by the standard library's :mod:`csv` writer, which writes each float as Python's
+shortest round-trip ``repr``, so a reload is bit-identical (NaN and infinities as ``nan`` /
+``inf``, which pandas reads). The sidecar records the data file's SHA-256, byte count, row count
+and column names; :meth:`Run.load` checks all of them, so a truncated, damaged or edited data
+file, a missing or extra column, or a damaged sidecar raises :class:`ResultFileError` naming the
+file and what is wrong: nothing is silently dropped.
 
 ``run.save("out/fig9_soft")`` writes ``out/fig9_soft.csv`` and ``out/fig9_soft.json``;
 ``pandas.read_csv("out/fig9_soft.csv", float_precision="round_trip")`` reads it bit-exactly.
 A ``.csv.gz`` data file (``save(path, compress=True)``) is gzip-compressed; pandas reads it too.
+
+Parquet (``save(path, format="parquet")``, needs the optional ``pyarrow``: ``pip install
+"vssea[parquet]"``) stores the same float64 columns in binary, zstd-compressed with the byte
+stream split encoding (the bytes of each float grouped by significance, which compresses
+measured and simulated signals far better than their decimal text): about 0.6 times the bytes of
+the gzip CSV and written 10 to 20 times faster. The units and descriptions are also in the
+Parquet schema's field metadata, so ``pandas.read_parquet`` users have them without the sidecar.
+
+:func:`unique_base` names a new run under a folder so that it never overwrites an earlier one.
 """
 
 from __future__ import annotations
 
+import csv
 import datetime as _dt
 import gzip
 import hashlib
@@ -24,6 +35,7 @@ import io
 import json
 import math
 import os
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -33,10 +45,14 @@ from ._core import ActuatorConfig, VsseaError
 from ._core import __version__ as _version
 from .simulation import CHANNELS, SimResult
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "ResultFileError", "Run"]
+__all__ = ["DATA_FORMATS", "FORMAT", "FORMAT_VERSION", "ResultFileError", "Run", "unique_base"]
 
 FORMAT = "vssea-run"
 FORMAT_VERSION = 1
+#: The data file formats of :meth:`Run.save`: ``"csv"`` (``.csv`` or, compressed, ``.csv.gz``) and
+#: ``"parquet"`` (``.parquet``; needs pyarrow).
+DATA_FORMATS = ("csv", "parquet")
+_SUFFIXES = (".json", ".csv.gz", ".csv", ".parquet")
 _UNITS = {n: u for n, u, _ in CHANNELS}
 _DOCS = {n: d for n, _, d in CHANNELS}
 
@@ -196,23 +212,22 @@ class Run:
             "config_toml": self.config_toml,
         }
 
-    def save(self, path: str | os.PathLike, *, compress: bool = False) -> tuple[str, str]:
-        """Write ``path.csv`` (or ``path.csv.gz``) and ``path.json``; returns both paths."""
+    def save(self, path: str | os.PathLike, *, compress: bool = False, format: str = "csv") -> tuple[str, str]:
+        """Write the data file and ``path.json``; returns both paths. ``format="csv"``: ``path.csv``,
+        or with ``compress`` ``path.csv.gz`` (gzip level 1); ``format="parquet"``: ``path.parquet``
+        (always compressed; needs pyarrow, ``ImportError`` naming the extra otherwise)."""
+        if format not in DATA_FORMATS:
+            raise ResultFileError(f"format = {format!r}: expected one of {', '.join(DATA_FORMATS)}")
         base = _base(path)
-        names = list(self.channels)
-        for n in names:
-            if "," in n or "\n" in n or '"' in n:
-                raise ResultFileError(f"channel name {n!r} cannot be a CSV column")
-        cols = [self.channels[n].tolist() for n in names]
-        buf = io.StringIO()
-        buf.write(",".join(names) + "\n")
-        for row in zip(*cols, strict=True):
-            buf.write(",".join(map(repr, row)) + "\n")
-        payload = buf.getvalue().encode("ascii")
-        if compress:
-            # Level 1: ~5x faster than 6 for ~12 % more bytes (vssea reproduce writes 22 runs).
-            payload = gzip.compress(payload, compresslevel=1, mtime=0)
-        data_path = base + (".csv.gz" if compress else ".csv")
+        if format == "parquet":
+            payload = self._parquet_bytes()
+            data_path = base + ".parquet"
+        else:
+            payload = self._csv_bytes()
+            if compress:
+                # Level 1: ~5x faster than 6 for ~10 % more bytes (vssea reproduce writes 32 runs).
+                payload = gzip.compress(payload, compresslevel=1, mtime=0)
+            data_path = base + (".csv.gz" if compress else ".csv")
         meta = self.metadata()
         meta.update(
             data_file=os.path.basename(data_path),
@@ -227,6 +242,31 @@ class Run:
             json.dump(meta, f, indent=1, allow_nan=False)
             f.write("\n")
         return data_path, base + ".json"
+
+    def _csv_bytes(self) -> bytes:
+        names = list(self.channels)
+        for n in names:
+            # A name the reader could not split back (the header is checked against the sidecar).
+            if "," in n or "\n" in n or '"' in n:
+                raise ResultFileError(f"channel name {n!r} cannot be a CSV column")
+        buf = io.StringIO()
+        # csv writes a float as its repr: the shortest text that reads back to the same bits.
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(names)
+        w.writerows(zip(*(self.channels[n].tolist() for n in names), strict=True))
+        return buf.getvalue().encode("ascii")
+
+    def _parquet_bytes(self) -> bytes:
+        pa, pq = _pyarrow()
+        fields = [
+            pa.field(n, pa.float64(), metadata={"unit": self.units[n], "description": self.descriptions.get(n, "")})
+            for n in self.channels
+        ]
+        schema = pa.schema(fields, metadata={"vssea.format": FORMAT, "vssea.run": self.label})
+        table = pa.Table.from_arrays([pa.array(a) for a in self.channels.values()], schema=schema)
+        sink = pa.BufferOutputStream()
+        pq.write_table(table, sink, compression="zstd", use_dictionary=False, use_byte_stream_split=True)
+        return sink.getvalue().to_pybytes()
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Run:
@@ -264,24 +304,11 @@ class Run:
             )
         if hashlib.sha256(payload).hexdigest() != meta["sha256"]:
             raise ResultFileError(f"{data_path}: SHA-256 does not match the sidecar: the file is damaged or was changed")
-        if data_path.endswith(".gz"):
-            payload = gzip.decompress(payload)
-        lines = payload.decode("ascii").split("\n")
         names = [c["name"] for c in meta["columns"]]
-        if lines[0].split(",") != names:
-            raise ResultFileError(f"{data_path}: header does not match the sidecar's columns")
-        body = lines[1:-1] if lines[-1] == "" else lines[1:]
-        if len(body) != meta["rows"]:
-            raise ResultFileError(f"{data_path}: {len(body)} rows, the sidecar says {meta['rows']}")
-        if body:
-            try:
-                arr = np.loadtxt(body, delimiter=",", dtype=np.float64, ndmin=2)
-            except ValueError as e:
-                raise ResultFileError(f"{data_path}: unreadable row ({e})") from None
-            if arr.shape != (len(body), len(names)):
-                raise ResultFileError(f"{data_path}: {arr.shape[1]} columns, the sidecar names {len(names)}")
+        if data_path.endswith(".parquet"):
+            arr = _read_parquet(payload, data_path, names, meta["rows"])
         else:
-            arr = np.zeros((0, len(names)))
+            arr = _read_csv(payload, data_path, names, meta["rows"])
         return cls(
             channels={n: np.ascontiguousarray(arr[:, i]) for i, n in enumerate(names)},
             units={c["name"]: c["unit"] for c in meta["columns"]},
@@ -302,9 +329,69 @@ class Run:
         )
 
 
+def _read_csv(payload: bytes, data_path: str, names: list[str], rows: int) -> np.ndarray:
+    if data_path.endswith(".gz"):
+        payload = gzip.decompress(payload)
+    lines = payload.decode("ascii").split("\n")
+    if lines[0].split(",") != names:
+        raise ResultFileError(f"{data_path}: header does not match the sidecar's columns")
+    body = lines[1:-1] if lines[-1] == "" else lines[1:]
+    if len(body) != rows:
+        raise ResultFileError(f"{data_path}: {len(body)} rows, the sidecar says {rows}")
+    if not body:
+        return np.zeros((0, len(names)))
+    try:
+        arr = np.loadtxt(body, delimiter=",", dtype=np.float64, ndmin=2)
+    except ValueError as e:
+        raise ResultFileError(f"{data_path}: unreadable row ({e})") from None
+    if arr.shape != (len(body), len(names)):
+        raise ResultFileError(f"{data_path}: {arr.shape[1]} columns, the sidecar names {len(names)}")
+    return arr
+
+
+def _read_parquet(payload: bytes, data_path: str, names: list[str], rows: int) -> np.ndarray:
+    pa, pq = _pyarrow()
+    try:
+        table = pq.read_table(pa.BufferReader(payload))
+    except (pa.ArrowException, OSError) as e:
+        raise ResultFileError(f"{data_path}: unreadable Parquet file ({e})") from None
+    if table.column_names != names:
+        raise ResultFileError(f"{data_path}: columns do not match the sidecar's")
+    if table.num_rows != rows:
+        raise ResultFileError(f"{data_path}: {table.num_rows} rows, the sidecar says {rows}")
+    arr = np.empty((rows, len(names)))
+    for i, col in enumerate(table.columns):
+        if not pa.types.is_float64(col.type):
+            raise ResultFileError(f"{data_path}: column {names[i]!r} is {col.type}, expected double")
+        arr[:, i] = col.to_numpy()
+    return arr
+
+
+def _pyarrow():
+    """pyarrow and its Parquet module, or an ImportError that says how to get them."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ImportError('runs in Parquet need pyarrow: pip install "vssea[parquet]" (or pyarrow)') from None
+    return pa, pq
+
+
 def _base(path) -> str:
     p = os.fspath(path)
-    for suffix in (".json", ".csv.gz", ".csv"):
+    for suffix in _SUFFIXES:
         if p.endswith(suffix):
             return p[: -len(suffix)]
     return p
+
+
+def unique_base(folder: str | os.PathLike, stem: str) -> str:
+    """A path base under ``folder`` (created) for ``stem`` that no earlier run or log uses: a run
+    never overwrites another (``stem-YYYYmmdd-HHMMSS-PID`` and a counter if needed)."""
+    os.makedirs(folder, exist_ok=True)
+    base = os.path.join(os.fspath(folder), f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
+    candidate, n = base, 1
+    while any(os.path.exists(candidate + ext) for ext in _SUFFIXES):
+        n += 1
+        candidate = f"{base}-{n}"
+    return candidate

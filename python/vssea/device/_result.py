@@ -8,13 +8,13 @@ SI units and radians; times in s.
 from __future__ import annotations
 
 import os
-import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .. import _core
+from ..results import unique_base  # noqa: F401  (the one naming helper; re-exported for the device code)
 
 #: Every run-log channel, in row order: ``(name, unit, description)``. Names shared with
 #: :data:`vssea.CHANNELS` mean the same thing (``meas_q_l``, ``ref``, ``error``, ``tau_m``, ...).
@@ -180,18 +180,6 @@ def fault_log(summary: dict, error: BaseException | None, driver_call: str | Non
             FaultEvent(k, k * dt, "stop", "fault_log_full", f"{summary['fault_log_dropped']} later events were not kept")
         )
     return tuple(sorted(events, key=lambda e: e.tick))
-
-
-def unique_base(folder: str | os.PathLike, stem: str) -> str:
-    """A path base under ``folder`` (created) for ``stem`` that no earlier log uses: a run never
-    overwrites another (``stem-YYYYmmdd-HHMMSS-PID`` and a counter if needed)."""
-    os.makedirs(folder, exist_ok=True)
-    base = os.path.join(os.fspath(folder), f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
-    candidate, n = base, 1
-    while any(os.path.exists(candidate + ext) for ext in (".csv", ".csv.gz", ".json")):
-        n += 1
-        candidate = f"{base}-{n}"
-    return candidate
 
 
 class RunFaulted(_core.VsseaError):
