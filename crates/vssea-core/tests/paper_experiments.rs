@@ -1,4 +1,5 @@
-//! Contract: the paper's experiments (Section IV, Figs. 9-15) as scenarios, with the paper's
+//! Contract: the paper's experiments (Section IV, Figs. 9-15), taken from the core's one table
+//! of them (`vssea_core::sim::experiments`, the same scenarios Python runs), with the paper's
 //! gains, and their qualitative outcome asserted. Where a claim does not reproduce with the
 //! prototype's parameters, the test asserts what does happen and names the reason
 //! (`docs/dynamics.md`, "What the experiments show").
@@ -9,16 +10,14 @@
 
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 use std::sync::OnceLock;
-use vssea_core::control::profile::Profile;
 use vssea_core::control::{Mode, Motor2Mode};
 use vssea_core::fault::Faults;
 use vssea_core::map::{BuildOptions, TorqueMap};
 use vssea_core::plant::dynamics::{CurrentLimit, Wall, WallSide};
+use vssea_core::sim::experiments::{self, Value, SOFT, STIFF};
+use vssea_core::sim::spec::ScenarioSpec;
 use vssea_core::sim::{run, Channel, Recording, Scenario};
 use vssea_core::ActuatorConfig;
-
-const SOFT: f64 = 21.0;
-const STIFF: f64 = 985.0;
 
 fn cfg() -> ActuatorConfig {
     ActuatorConfig::paper_prototype()
@@ -43,6 +42,21 @@ fn map() -> &'static TorqueMap {
 fn sim(sc: &Scenario<'_>) -> Recording {
     run(&cfg(), Some(map()), sc).unwrap()
 }
+
+/// The table's scenario of experiment (or panel) `name` in `mode` / `variant` with the
+/// paper's parameters changed by `overrides`.
+fn spec(
+    name: &str,
+    mode: Option<&str>,
+    variant: Option<&str>,
+    overrides: &[(&str, Value)],
+) -> ScenarioSpec {
+    let (e, m, v) = experiments::resolve(name, mode, variant).unwrap();
+    let p = e.params(m, v, overrides).unwrap();
+    e.spec(&p, &cfg(), Some(map())).unwrap()
+}
+
+const N: fn(f64) -> Value = Value::Number;
 
 /// Samples of a channel with `from <= t < to`.
 fn window(r: &Recording, c: Channel, from: f64, to: f64) -> Vec<f64> {
@@ -72,36 +86,21 @@ fn last(r: &Recording, c: Channel) -> f64 {
     r.get(c)[r.ticks - 1]
 }
 
-/// Deflection at which the map's spring torque equals `tau` at stiffness `k` (bisection).
+/// Deflection at which the map's spring torque equals `tau` at stiffness `k`, with the rollers
+/// where the stiffness loop puts them (the core's bisection, which Fig. 14's scenario uses).
 fn deflection_for_torque(k: f64, tau: f64) -> f64 {
-    let x = vssea_core::mechanism::vsam::Vsam::new(&cfg())
-        .unwrap()
-        .roller_for_stiffness(k);
-    let (mut lo, mut hi) = (0.0, 0.45);
-    for _ in 0..60 {
-        let m = 0.5 * (lo + hi);
-        if map().lookup(x, m).torque < tau {
-            lo = m
-        } else {
-            hi = m
-        }
-    }
-    lo
+    experiments::deflection_for_torque(&cfg(), map(), k, tau).unwrap()
 }
 
 /// Fig. 9: Eq. 12 holds the gear at pi/2; a load after 2 s deflects the link by about
 /// load / stiffness (5 Nm soft, 15 Nm stiff), because the link is not fed back.
 #[test]
 fn fig9_gear_pid_holds_and_the_link_deflects_by_load_over_stiffness() {
-    for (k, load) in [(SOFT, 5.0), (STIFF, 15.0)] {
-        let mut sc = Scenario::new(&cfg(), Mode::GearPosition, 4.5);
-        sc.reference = Profile::Constant(FRAC_PI_2);
-        sc.stiffness = Profile::Constant(k);
-        sc.load = Profile::Step {
-            time: 2.0,
-            before: 0.0,
-            after: load,
-        };
+    for (panel, k, load) in [("fig9_soft", SOFT, 5.0), ("fig9_stiff", STIFF, 15.0)] {
+        let s = spec(panel, None, None, &[]);
+        let sc = s.scenario(&cfg()).unwrap();
+        assert_eq!(sc.controller.mode, Mode::GearPosition);
+        assert_eq!(sc.load.at(4499, 1e-3).value, load);
         let r = sim(&sc);
         let before = window(&r, Channel::Deflection, 1.5, 2.0);
         assert!(
@@ -139,14 +138,11 @@ fn fig9_gear_pid_holds_and_the_link_deflects_by_load_over_stiffness() {
 /// stays within ~load / Kp of pi/2, five times closer than the gear loop would hold it.
 #[test]
 fn fig10_link_pid_in_stiff_mode_rejects_10_nm() {
-    let mut sc = Scenario::new(&cfg(), Mode::LinkPosition, 5.0);
-    sc.reference = Profile::Constant(FRAC_PI_2);
-    sc.stiffness = Profile::Constant(STIFF);
-    sc.load = Profile::Step {
-        time: 2.5,
-        before: 0.0,
-        after: 10.0,
-    };
+    let s = spec("fig10_stiff", None, None, &[]);
+    let sc = s.scenario(&cfg()).unwrap();
+    assert_eq!((sc.controller.mode, sc.duration), (Mode::LinkPosition, 5.0));
+    assert_eq!(sc.load.at(2499, 1e-3).value, 0.0);
+    assert_eq!(sc.load.at(2500, 1e-3).value, 10.0);
     let r = sim(&sc);
     let err = (last(&r, Channel::LinkAngle) - FRAC_PI_2).abs();
     assert!(err < 1.5 * 10.0 / 5000.0, "link error {err}");
@@ -165,22 +161,17 @@ fn fig10_link_pid_in_stiff_mode_rejects_10_nm() {
 /// "tolerates less than 1 Nm" is not a load threshold here (see `docs/dynamics.md`).
 #[test]
 fn fig10_link_pid_in_soft_mode_vibrates() {
-    let mut sc = Scenario::new(&cfg(), Mode::LinkPosition, 4.0);
-    sc.reference = Profile::Constant(FRAC_PI_2);
-    sc.stiffness = Profile::Constant(SOFT);
-    sc.load = Profile::Step {
-        time: 3.0,
-        before: 0.0,
-        after: 0.5,
-    };
+    let s = spec("fig10_soft", None, None, &[]);
+    let sc = s.scenario(&cfg()).unwrap();
+    assert_eq!(sc.load.at(3000, 1e-3).value, 0.5);
     let r = sim(&sc);
     let pp = peak_to_peak(&window(&r, Channel::LinkAngle, 2.0, 4.0));
     assert!(pp > 0.1, "soft link loop should vibrate: p-p {pp}");
     assert!(r.summary.faults.contains(Faults::CONTROL_SATURATED));
 }
 
-/// The dependence MODEL_NOTES predicts: Eq. 13's derivative gives the spring mode negative
-/// damping; only the relative (VSAM) damping stabilises it. Stiff: stable from ~0.8 Nm s/rad.
+/// The dependence the linear model predicts (`docs/dynamics.md` section 6): Eq. 13's derivative
+/// gives the spring mode negative damping; only the relative (VSAM) damping stabilises it. Stiff: stable from ~0.8 Nm s/rad.
 /// Soft: needs ~2.2 Nm s/rad, and then settles (with vibrations) and rejects loads.
 #[test]
 fn fig10_stability_depends_on_the_relative_damping() {
@@ -196,14 +187,15 @@ fn fig10_stability_depends_on_the_relative_damping() {
             },
         )
         .unwrap();
-        let mut sc = Scenario::new(&c, Mode::LinkPosition, 5.0);
-        sc.reference = Profile::Constant(FRAC_PI_2);
-        sc.stiffness = Profile::Constant(k);
-        sc.load = Profile::Step {
-            time: 3.0,
-            before: 0.0,
-            after: 1.0,
-        };
+        // Fig. 10's scenario with 1 Nm from 3 s for 5 s in either mode.
+        let over = [
+            ("stiffness", N(k)),
+            ("load", N(1.0)),
+            ("load_time", N(3.0)),
+            ("duration", N(5.0)),
+        ];
+        let s = spec("fig10", None, None, &over);
+        let sc = s.scenario(&c).unwrap();
         let r = run(&c, Some(&m), &sc).unwrap();
         peak_to_peak(&window(&r, Channel::LinkAngle, 4.5, 5.0))
     };
@@ -230,15 +222,14 @@ fn fig10_stability_depends_on_the_relative_damping() {
 fn fig11_tracking_soft_fails_at_1_hz_stiff_follows() {
     use vssea_core::plant::dynamics::MotorModel;
     let track = |k: f64, amp: f64, f: f64, unlimited: bool, dur: f64| {
-        let mut sc = Scenario::new(&cfg(), Mode::LinkPosition, dur);
-        sc.reference = Profile::OneMinusCos {
-            offset: 0.0,
-            amplitude: amp,
-            frequency: f,
-            start: 1.0,
-            cycles: f64::INFINITY,
-        };
-        sc.stiffness = Profile::Constant(k);
+        let over = [
+            ("stiffness", N(k)),
+            ("amplitude", N(amp)),
+            ("frequency", N(f)),
+            ("duration", N(dur)),
+        ];
+        let s = spec("fig11", None, None, &over);
+        let mut sc = s.scenario(&cfg()).unwrap();
         if unlimited {
             sc.plant.current_limit = CurrentLimit::None;
             sc.plant.motor_model = MotorModel::CurrentSource;
@@ -248,6 +239,17 @@ fn fig11_tracking_soft_fails_at_1_hz_stiff_follows() {
         let r = sim(&sc);
         (max_abs(&window(&r, Channel::Error, 1.0, dur)), r)
     };
+    // The table's panels are the paper's: K = 2 pi at 0.1 Hz for 6 s, K = pi/2 at 1 Hz for 2.5 s.
+    for (panel, amp, f, dur) in [
+        ("fig11_stiff_slow", TAU, 0.1, 6.0),
+        ("fig11_soft_fast", FRAC_PI_2, 1.0, 2.5),
+    ] {
+        let s = spec(panel, None, None, &[]);
+        let sc = s.scenario(&cfg()).unwrap();
+        assert_eq!(sc.duration, dur, "{panel}");
+        let top = sc.reference.at((1000.0 + 500.0 / f) as u64, 1e-3).value;
+        assert!((top - 2.0 * amp).abs() < 1e-9, "{panel}: peak {top}");
+    }
     let c = cfg();
     let w_max = c.motor1.max_voltage() * c.motor1.speed_constant / c.gear.ratio;
     let (stiff_paper, r) = track(STIFF, TAU, 0.1, false, 6.0);
@@ -328,15 +330,11 @@ fn wall() -> Wall {
 /// with a P offset `tau_s / Kp` (Ki = 15 integrates it away over minutes, Kp / Ki ~ 170 s).
 #[test]
 fn fig12_force_regulation_and_tracking() {
-    for (k, dq) in [(SOFT, -0.2), (STIFF, -0.02)] {
-        let mut sc = Scenario::new(&cfg(), Mode::Deflection, 4.0);
-        sc.reference = Profile::Step {
-            time: 1.0,
-            before: 0.0,
-            after: dq,
-        };
-        sc.stiffness = Profile::Constant(k);
-        sc.wall = Some(wall());
+    for (mode, k, dq) in [("soft", SOFT, -0.2), ("stiff", STIFF, -0.02)] {
+        let s = spec("fig12", Some(mode), Some("regulation"), &[]);
+        let sc = s.scenario(&cfg()).unwrap();
+        assert_eq!(sc.wall, Some(wall()));
+        assert_eq!(sc.reference.at(3999, 1e-3).value, dq);
         let r = sim(&sc);
         let q = last(&r, Channel::Deflection);
         let tau_s = last(&r, Channel::SpringTorque);
@@ -359,14 +357,10 @@ fn fig12_force_regulation_and_tracking() {
             "a negative deflection reference pushes the link into the wall"
         );
 
-        sc.reference = Profile::Sine {
-            offset: dq,
-            amplitude: 0.5 * dq,
-            frequency: 0.5,
-            phase: 0.0,
-            start: 1.0,
-            cycles: f64::INFINITY,
-        };
+        let s = spec("fig12", Some(mode), Some("tracking"), &[]);
+        let sc = s.scenario(&cfg()).unwrap();
+        // dq + dq/2 sin(2 pi 0.5 (t - 1)): at t = 1.5 s, the crest 1.5 dq.
+        assert!((sc.reference.at(1500, 1e-3).value - 1.5 * dq).abs() < 1e-12);
         let r = sim(&sc);
         let torque = window(&r, Channel::SpringTorque, 2.0, 4.0);
         let err = max_abs(&window(&r, Channel::Error, 2.0, 4.0));
@@ -392,14 +386,13 @@ fn fig12_force_regulation_and_tracking() {
 /// gear runs away (dragging the link off the wall); our sign convention converges.
 #[test]
 fn fig12_literal_eq14_sign_runs_away() {
-    let mut sc = Scenario::new(&cfg(), Mode::Deflection, 1.5);
-    sc.reference = Profile::Step {
-        time: 0.2,
-        before: 0.0,
-        after: -0.02,
-    };
-    sc.stiffness = Profile::Constant(STIFF);
-    sc.wall = Some(wall());
+    let s = spec(
+        "fig12_stiff",
+        None,
+        None,
+        &[("start", N(0.2)), ("duration", N(1.5))],
+    );
+    let mut sc = s.scenario(&cfg()).unwrap();
     let ours = sim(&sc);
     assert!((last(&ours, Channel::Deflection) + 0.02).abs() < 0.01);
     let g = &mut sc.controller.pid.gains;
@@ -426,20 +419,24 @@ fn fig12_literal_eq14_sign_runs_away() {
 fn fig13_stiffness_modulation_at_equilibrium() {
     let c = cfg();
     let (x_soft, x_stiff) = (c.rollers.max - 2e-5, c.rollers.min + 2e-5);
-    let cycle = |f: f64| {
-        let mut sc = Scenario::new(&c, Mode::GearPosition, 2.0 + 1.0 / f);
-        sc.controller.motor2_mode = Motor2Mode::Roller;
-        sc.stiffness = Profile::OneMinusCos {
-            offset: x_soft,
-            amplitude: 0.5 * (x_stiff - x_soft),
-            frequency: f,
-            start: 1.0,
-            cycles: 1.0,
-        };
+    let cycle = |panel: &str, f: f64| {
+        let s = spec(panel, None, None, &[]);
+        let sc = s.scenario(&c).unwrap();
+        assert_eq!(sc.controller.motor2_mode, Motor2Mode::Roller);
+        assert_eq!(sc.duration, 2.0 + 1.0 / f);
+        // Soft end, stiff end half a period after the start, soft end again after one.
+        for (t, x) in [
+            (1.0, x_soft),
+            (1.0 + 0.5 / f, x_stiff),
+            (1.0 + 1.0 / f, x_soft),
+        ] {
+            let got = sc.stiffness.at((t * 1000.0) as u64, 1e-3).value;
+            assert!((got - x).abs() < 1e-12, "{panel} t {t}: {got} vs {x}");
+        }
         sim(&sc)
     };
-    let slow = cycle(0.1);
-    let fast = cycle(1.0);
+    let slow = cycle("fig13_slow", 0.1);
+    let fast = cycle("fig13_fast", 1.0);
     for (f, r) in [(0.1, &slow), (1.0, &fast)] {
         let hold = rms(&window(r, Channel::Current2, 0.0, 1.0));
         let after = rms(&window(r, Channel::Current2, 1.5 + 1.0 / f, 2.0 + 1.0 / f));
@@ -482,24 +479,24 @@ fn fig13_stiffness_modulation_at_equilibrium() {
 #[test]
 fn fig14_modulation_away_from_equilibrium() {
     let case = |k: f64, mid: f64| {
+        let panel = if k == SOFT {
+            "fig14_soft"
+        } else {
+            "fig14_stiff"
+        };
+        let s = spec(panel, None, None, &[]);
+        let sc = s.scenario(&cfg()).unwrap();
+        // The reference ramps to the deflection of 5 Nm plus Eq. 14's P offset 5 Nm / Kp; the
+        // stiffness reference is mid +- 5 % of k at 0.5 Hz from 2 s.
         let kp = vssea_core::control::DEFLECTION_GAINS.kp;
         let dq = -(deflection_for_torque(k, 5.0) + 5.0 / kp);
-        let mut sc = Scenario::new(&cfg(), Mode::Deflection, 4.0);
-        sc.reference = Profile::Ramp {
-            start: 0.0,
-            end: 0.5,
-            from: 0.0,
-            to: dq,
-        };
-        sc.stiffness = Profile::Sine {
-            offset: mid,
-            amplitude: 0.05 * k,
-            frequency: 0.5,
-            phase: 0.0,
-            start: 2.0,
-            cycles: f64::INFINITY,
-        };
-        sc.wall = Some(wall());
+        assert!(
+            (sc.reference.at(3999, 1e-3).value - dq).abs() < 1e-15,
+            "{panel}"
+        );
+        assert_eq!(sc.stiffness.at(2000, 1e-3).value, mid, "{panel}");
+        assert!((sc.stiffness.at(2500, 1e-3).value - (mid + 0.05 * k)).abs() < 1e-9 * k);
+        assert_eq!(sc.wall, Some(wall()));
         let r = sim(&sc);
         let torque = window(&r, Channel::SpringTorque, 1.5, 2.0);
         let mean = torque.iter().sum::<f64>() / torque.len() as f64;
