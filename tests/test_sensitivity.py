@@ -1,5 +1,6 @@
 """The relative (VSAM) damping: the spring mode's damping (closed forms), the closed loop of Eq. 13
-(the negative damping Kd J_l / J_g of MODEL_NOTES), and the sensitivity rows of the report."""
+(the negative damping Kd J_l / J_g its derivative term gives the spring mode, docs/dynamics.md
+section 6), and the sensitivity rows of the report."""
 
 import math
 

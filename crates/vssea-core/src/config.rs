@@ -1,7 +1,7 @@
 //! Every physical parameter of the actuator, in SI units and radians, validated once.
 //!
 //! One schema, owned here: the TOML file format, the Python `vssea.ActuatorConfig` and the
-//! validation all come from these structs (STYLE habit 11). [`ActuatorConfig::paper_prototype`]
+//! validation all come from these structs, so they cannot disagree. [`ActuatorConfig::paper_prototype`]
 //! is the documented default; `docs/prototype.md` gives the source or derivation of each value.
 
 use crate::error::ConfigError;
@@ -215,7 +215,7 @@ impl Field {
 
 macro_rules! fields {
     ($( $sec:ident . $name:ident : $unit:literal, $min:expr, $max:expr, $kind:ident; )*) => {
-        /// The schema: every field with its unit and allowed range (STYLE habit 11: one schema).
+        /// The schema: every field with its unit and allowed range (the one source of both).
         pub const FIELDS: &[Field] = &[$(
             Field {
                 name: concat!(stringify!($sec), ".", stringify!($name)),
