@@ -153,6 +153,14 @@ def test_wrong_types_and_names_are_named_errors(config):
         vssea.TorqueMap.build(config, 8, 8, q_max=2.0)
     with pytest.raises(vssea.ElasticaError, match="alpha = 'x'"):
         elastica.tip_load("x")
+    # numpy would turn None into NaN: refused instead of computed with.
+    small = vssea.TorqueMap.build(config, 4, 4)
+    with pytest.raises(vssea.MapError, match="x_r = None: expected a number"):
+        small.lookup(None, 0.1)
+    with pytest.raises(vssea.MapError, match=r"x_r = \[0.05, None\]"):
+        small.torque([0.05, None], 0.1)
+    with pytest.raises(vssea.ScenarioError, match="mode: expected a name in quotes"):
+        vssea.Simulator(config, spring="sdm").run(3, 0.1)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -15,10 +15,15 @@ def flat(
     """
     converted = []
     for i, a in enumerate(args):
+        name = names[i] if i < len(names) else f"argument {i}"
         try:
-            converted.append(np.asarray(a, dtype=np.float64))
+            raw = np.asarray(a)
+            # numpy turns None (and None inside a list) into NaN under dtype=float: refuse it
+            # rather than compute with a NaN nobody passed.
+            if raw.dtype == object and any(x is None for x in raw.reshape(-1)):
+                raise TypeError("None is not a number")
+            converted.append(np.asarray(raw, dtype=np.float64))
         except (TypeError, ValueError) as e:
-            name = names[i] if i < len(names) else f"argument {i}"
             raise error(f"{name} = {a!r}: expected a number or an array of numbers ({e})") from None
     try:
         arrays = np.broadcast_arrays(*converted)

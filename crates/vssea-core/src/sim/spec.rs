@@ -614,7 +614,13 @@ impl ScenarioSpec {
             let inner = e.into_inner();
             let full = std::format!("{inner}");
             let suffix = std::format!(" at line {} column {}", inner.line(), inner.column());
-            let message = full.strip_suffix(&suffix).unwrap_or(&full).into();
+            let message: std::string::String = full.strip_suffix(&suffix).unwrap_or(&full).into();
+            // serde_json's word for "not a string or an object where an enum was expected".
+            let message = if message == "expected value" {
+                "expected a name in quotes (a string: one of the names this field takes)".into()
+            } else {
+                message
+            };
             SpecError { path, message }
         })
     }
@@ -800,6 +806,13 @@ mod tests {
 
     fn parse(text: &str) -> Result<ScenarioSpec, SpecError> {
         ScenarioSpec::from_json(text)
+    }
+
+    #[test]
+    fn a_number_where_a_name_belongs_is_named() {
+        let e = parse(r#"{"mode": 3, "duration": 1}"#).unwrap_err();
+        assert_eq!(e.path, "mode");
+        assert!(e.message.starts_with("expected a name in quotes"), "{e}");
     }
 
     #[test]
