@@ -48,6 +48,8 @@ __all__ = [
     "discretize",
     "disturbance_rejection",
     "export_linear_model",
+    "headline",
+    "moving_average",
     "operating_point",
     "force_tracking_error",
     "linearize",
@@ -179,6 +181,104 @@ def oscillation(t, y, *, start: float, end: float) -> float:
         raise ScenarioError(f"oscillation: fewer than 3 samples in [{start}, {end})")
     p = np.polyfit(ts, ys, 1)
     return float(np.ptp(ys - np.polyval(p, ts)))
+
+
+def moving_average(x, window: int) -> np.ndarray:
+    """Centred moving average of ``x`` over ``window`` samples (an odd count; an even one is made
+    odd by adding one): the mean of the samples within ``window // 2`` of each; near the ends the
+    window is cut to the samples that exist (no padding, so the ends are not pulled to zero). NaN
+    samples make their windows NaN. The figures draw it over traces that hunt by one encoder count."""
+    x = _arr(x)
+    if x.ndim != 1:
+        raise ScenarioError(f"moving_average: expected a 1-D array, got shape {x.shape}")
+    if not (isinstance(window, int | np.integer) and window >= 1):
+        raise ScenarioError(f"moving_average: window = {window!r} is outside the allowed range [1, inf) (samples)")
+    h = int(window) // 2
+    c = np.concatenate(([0.0], np.cumsum(x)))
+    i = np.arange(len(x))
+    lo, hi = np.maximum(i - h, 0), np.minimum(i + h + 1, len(x))
+    return (c[hi] - c[lo]) / (hi - lo)
+
+
+#: Which channel each motor-1 mode controls: (truth in a simulated run, measurement in a device run, what it is).
+_LOOP_CHANNEL = {
+    "gear_position": ("q_g", "meas_q_g", "gear angle q_g"),
+    "link_position": ("q_l", "meas_q_l", "link angle q_l"),
+    "deflection": ("deflection", "meas_deflection", "deflection q_l - q_g"),
+}
+
+
+def _pick(run, *names):
+    return next((n for n in names if n in run.channels), None)
+
+
+def headline(run, band: float = 0.02) -> list[tuple[str, float | str, str]]:
+    """The numbers to look at first after a run (a :class:`~vssea.results.Run`, simulated or from
+    a device), as ``(what, value, unit)`` rows:
+
+    - the motor-1 loop's RMS and largest tracking error of the channel its mode controls (the
+      truth in a simulation, the measurement on a device), over the rows that hold data;
+    - its settling: the time from which the controlled channel stays within ``band`` (a fraction)
+      of the move around the reference (the move: the larger of the reference's peak-to-peak
+      range and its distance from the channel's initial value), when the reference is constant
+      over the last fifth of the run (``inf``: it never stays; not given for moving references);
+    - the stiffness loop's RMS and largest error (simulated runs: the zero-deflection stiffness,
+      the local one with ``motor2_mode="stiffness_at_deflection"``, the roller position with
+      ``"roller"``);
+    - each motor's largest current, A (the simulated driver's, or the measured one on a device),
+      with the driver's peak current from the run's configuration;
+    - the faults the run flagged.
+    """
+    rows: list[tuple[str, float | str, str]] = []
+    t = run.t
+    mode = run.spec.get("mode")
+    if mode in _LOOP_CHANNEL:
+        truth, meas, what = _LOOP_CHANNEL[mode]
+        ch = _pick(run, truth, meas)
+        y, ref = run[ch], run["ref"]
+        ok = np.isfinite(y) & np.isfinite(ref)
+        if ok.any():
+            e = ref[ok] - y[ok]
+            unit = run.units.get(ch, "rad")
+            rows.append((f"RMS tracking error, {what}", float(np.sqrt(np.mean(e**2))), unit))
+            rows.append((f"largest |tracking error|, {what}", float(np.max(np.abs(e))), unit))
+            tail = t[ok] >= t[ok][-1] - 0.2 * (t[ok][-1] - t[ok][0])
+            span = max(float(np.ptp(ref[ok])), abs(float(ref[ok][-1] - y[ok][0])))
+            if span > 0 and np.ptp(ref[ok][tail]) == 0:
+                outside = np.flatnonzero(np.abs(e) > band * span)
+                settle = (
+                    float(t[ok][0])
+                    if outside.size == 0
+                    else (math.inf if outside[-1] == e.size - 1 else float(t[ok][outside[-1] + 1]))
+                )
+                rows.append((f"settled within {100 * band:g} % of the move ({band * span:.3g} {unit}) from t", settle, "s"))
+    m2 = run.spec.get("motor2_mode", "stiffness")
+    # In roller mode ``ref_stiffness`` holds the roller position reference (m); a device logs the roller, not the stiffness.
+    roller = _pick(run, "x_r", "meas_x_r")
+    k_ch = {"stiffness": "stiffness_zero", "stiffness_at_deflection": "stiffness", "roller": roller}.get(m2)
+    if k_ch in run.channels and "ref_stiffness" in run.channels:
+        y, ref = run[k_ch], run["ref_stiffness"]
+        ok = np.isfinite(y) & np.isfinite(ref)
+        if ok.any() and np.ptp(ref[ok]) + np.abs(ref[ok]).max() > 0:
+            e = ref[ok] - y[ok]
+            unit = run.units.get(k_ch, "")
+            rows.append((f"RMS stiffness-loop error ({k_ch})", float(np.sqrt(np.mean(e**2))), unit))
+            rows.append((f"largest |stiffness-loop error| ({k_ch})", float(np.max(np.abs(e))), unit))
+    try:
+        cfg = run.config if run.config_toml else None
+    except (ValueError, OSError):
+        cfg = None
+    for m in (1, 2):
+        ch = _pick(run, f"i_m{m}", f"meas_i_m{m}")
+        if ch is None:
+            continue
+        a = np.abs(run[ch])
+        a = a[np.isfinite(a)]
+        if a.size:
+            limit = f" (driver's peak {cfg[f'motor{m}.current_peak']:g} A)" if cfg is not None else ""
+            rows.append((f"largest |{ch}|{limit}", float(a.max()), "A"))
+    rows.append(("faults", ", ".join(run.faults) if run.faults else "none", ""))
+    return rows
 
 
 def force_tracking_error(run, *, start: float = 0.0, end: float = math.inf) -> TrackingError:

@@ -492,7 +492,7 @@ def datasheet(
 _NOTES = {
     "deflection_range": "the hard stop of the configuration; but only the soft settings reach it: from about 50 Nm/rad "
     "up the leaf stress reaches yield first (maximum deflection per stiffness below); the paper gives no leaf "
-    "dimensions, so ours are a choice (docs/prototype.md)",
+    "dimensions, so ours are a choice (the configuration's [leaf] table: count, length, width, thickness, steel)",
     "motion_range": "the model has no link stop (Fig. 11c turns through 4 pi)",
     "stiffness_range": "zero-deflection stiffness at the roller end positions (the prototype's rollers were placed for 21 / 985)",
     "energy_fixed_stiffness": "ZEC: at zero deflection the leaves load the rollers with exactly 0 N in every setting, so "
@@ -737,8 +737,8 @@ def tables(sheet: dict) -> list[Table]:
             ]
         ],
         "Catalogue masses with their source tags ([C] maker's document, [T] third party quoting the maker, [M] from "
-        "memory, [E] estimated, method stated); the structure's dimensions are design assumptions (docs/prototype.md, "
-        '"Masses"). The motor drivers and cables are not counted.',
+        "memory, [E] estimated, method stated); the structure's dimensions (housing, shafts, bearings, encoders) are design "
+        "assumptions stated in each row, not measurements. The motor drivers and cables are not counted.",
     )
     return [t1, t2, t3, t4, t5, t6]
 
@@ -770,12 +770,23 @@ def _plain(v):
     return v
 
 
-def write(sheet: dict, out: str | os.PathLike, *, plots: bool = True, map=None) -> list[str]:
+def write(
+    sheet: dict,
+    out: str | os.PathLike,
+    *,
+    plots: bool = True,
+    map=None,
+    fmt: str = "png",
+    dpi: float | None = None,
+    progress=None,
+    previews: dict | None = None,
+) -> list[str]:
     """Write the datasheet into ``out``: ``datasheet.md``, ``datasheet.json`` (every scalar with its
     unit, the tables, the paper's values), the families and tables as CSV (column names carry the
-    unit in brackets: ``deflection [rad]``) and, with ``plots``, ``datasheet_families.png`` and
-    ``datasheet_energy.png`` (``map``: the configuration's torque map for the hold-power panel; built
-    if not given). Returns the paths written."""
+    unit in brackets: ``deflection [rad]``) and, with ``plots``, ``datasheet_families`` and
+    ``datasheet_energy`` as ``fmt`` (png, svg or pdf) at ``dpi`` (``map``: the configuration's torque
+    map for the hold-power panel; built if not given; ``progress(name)`` after each figure). Returns
+    the paths written."""
     out = os.fspath(out)
     os.makedirs(out, exist_ok=True)
     paths = []
@@ -830,5 +841,5 @@ def write(sheet: dict, out: str | os.PathLike, *, plots: bool = True, map=None) 
     if plots:
         from .plots import write_datasheet_figures
 
-        paths += write_datasheet_figures(sheet, out, map)
+        paths += write_datasheet_figures(sheet, out, map, fmt=fmt, dpi=dpi, progress=progress, previews=previews)
     return paths
