@@ -2,6 +2,7 @@
 
 import base64
 import json
+import re
 import subprocess
 import sys
 from html.parser import HTMLParser
@@ -25,28 +26,39 @@ def _figure_has_data(path):
 
 
 def test_run_writes_a_reloadable_run(tmp_path):
-    r = run(
-        "run",
-        "fig11",
-        "--mode",
-        "stiff",
-        "--variant",
-        "fast",
-        "--set",
-        "amplitude=0.5",
-        "--set",
-        "duration=1.5",
-        "--out",
-        str(tmp_path),
-        "--plot",
-    )
+    args = ["run", "fig11", "--mode", "stiff", "--variant", "fast", "--set", "amplitude=0.5", "--set", "duration=1.5"]
+    r = run(*args, "--out", str(tmp_path), "--plot")
     assert r.returncode == 0, r.stderr
-    back = Run.load(tmp_path / "fig11_stiff_fast.json")
+    # Compressed, under OUT/runs/, named so that no later run overwrites it; the figure beside it.
+    assert not list(tmp_path.glob("*.csv*"))
+    (side,) = sorted((tmp_path / "runs").glob("fig11_stiff_fast-*.json"))
+    data = side.with_suffix(".csv.gz")
+    assert f"- data: {data}" in r.stdout and f"- metadata: {side}" in r.stdout
+    back = Run.load(side)
     assert back.rows == 1500 and back.params["amplitude"] == 0.5 and back.units["q_l"] == "rad"
-    _figure_has_data(tmp_path / "fig11_stiff_fast.png")
+    _figure_has_data(side.with_suffix(".png"))
+    # The headline metrics, computed from the run itself.
+    e = back["ref"] - back["q_l"]
+    assert f"- RMS tracking error, link angle q_l: {np.sqrt(np.mean(e**2)):.4g} rad" in r.stdout
+    assert f"- largest |tracking error|, link angle q_l: {np.max(np.abs(e)):.4g} rad" in r.stdout
+    assert f"- largest |i_m1| (driver's peak 6.6 A): {np.max(np.abs(back['i_m1'])):.4g} A" in r.stdout
+    assert "- faults: " in r.stdout
+    # The same run again: a second file, the first untouched; a vector figure and Parquet on request.
+    before = data.read_bytes()
+    r = run(*args, "--out", str(tmp_path), "--plot", "--format", "svg", "--dpi", "72", "--runs-format", "parquet")
+    assert r.returncode == 0, r.stderr
+    assert data.read_bytes() == before
+    sides = sorted((tmp_path / "runs").glob("fig11_stiff_fast-*.json"))
+    assert len(sides) == 2
+    (second,) = [p for p in sides if p != side]
+    assert second.with_suffix(".parquet").exists() and second.with_suffix(".svg").read_bytes().startswith(b"<?xml")
+    assert np.array_equal(Run.load(second)["q_l"], back["q_l"])
     r = run("run", "fig9_soft", "--set", "reference=pi/4", "--set", "duration=0.5", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
-    assert Run.load(tmp_path / "fig9_soft").params["reference"] == pytest.approx(np.pi / 4)
+    (side,) = (tmp_path / "runs").glob("fig9_soft-*.json")
+    assert Run.load(side).params["reference"] == pytest.approx(np.pi / 4)
+    # A constant reference: the settling time is given.
+    assert "- settled within 2 % of the move" in r.stdout
 
 
 @pytest.mark.parametrize(
@@ -57,6 +69,8 @@ def test_run_writes_a_reloadable_run(tmp_path):
         (["run", "fig9", "--set", "noequals"], "key=value"),
         (["run", "fig13", "--mode", "soft"], 'has no modes (got "soft")'),
         (["run", "fig9", "--set", "load=abc"], '"load" expects a number (Nm), got'),
+        (["run", "fig9", "--dpi", "5"], "'5' is outside the allowed range [20, 1200] (dots per inch)"),
+        (["run", "fig9", "--format", "jpg"], "invalid choice: 'jpg'"),
     ],
 )
 def test_bad_arguments_give_one_line(tmp_path, args, message):
@@ -159,6 +173,20 @@ def test_reproduce_end_to_end(tmp_path):
     assert Run.load(tmp_path / "runs" / "fig14_soft.json").experiment == "fig14"
     assert (tmp_path / "torque_map.vsmap").exists() and (tmp_path / "summary.md").exists()
     assert "vssea reproduce" in r.stderr  # the progress bar
+    # ... counts every step (runs, saved runs, figures, files) and ends exactly at its total.
+    done, total = map(int, re.findall(r"(\d+)/(\d+) \[", r.stderr)[-1])
+    assert done == total >= len(pngs) + len(sidecars)
+    # Contents, heading levels without a gap, coloured verdicts, the run's facts.
+    html_text = (tmp_path / "report.html").read_text()
+    levels = [int(h) for h in re.findall(r"<h([1-6])[ >]", html_text)]
+    assert levels[0] == 1 and levels.count(1) == 1 and all(b - a <= 1 for a, b in zip(levels, levels[1:], strict=False))
+    ids = [i for i in re.findall(r"<h[23] id='([^']+)'", html_text) if i != "contents"]
+    nav = html_text.split("<nav class='contents'>", 1)[1].split("</nav>", 1)[0]
+    assert re.findall(r"href='#([^']+)'", nav) == ids and "sensitivity-the-relative-vsam-damping" in ids
+    assert html_text.count("class='verdict-no'") == sum(row[4] == "no" for row in claims[1:]) >= 1
+    assert html_text.count("class='verdict-yes'") == sum(row[4] == "yes" for row in claims[1:])
+    for fact in ("generated", "vssea version", "commit", "run time"):
+        assert f"<dt>{fact}</dt>" in html_text
 
 
 def test_datasheet_command(tmp_path):

@@ -18,6 +18,8 @@ class Table:
     caption: str = ""
     emphasis: set[tuple[int, int]] = field(default_factory=set)
     """``(row, column)`` cells shown bold (e.g. a claim that does not hold)."""
+    classes: dict[tuple[int, int], str] = field(default_factory=dict)
+    """``(row, column) -> CSS class`` of cells in the HTML (the report colours its verdicts by it)."""
 
     def markdown(self) -> str:
         def cell(i, j, text):
@@ -37,9 +39,11 @@ class Table:
             body = html.escape(str(text))
             if (i, j) in self.emphasis:
                 body = f"<strong>{body}</strong>"
-            return f"<{tag}>{body}</{tag}>"
+            cls = self.classes.get((i, j))
+            return f"<{tag} class='{html.escape(cls)}'>{body}</{tag}>" if cls else f"<{tag}>{body}</{tag}>"
 
         head = "".join(cell(-1, j, h, "th") for j, h in enumerate(self.header))
         body = "\n".join("<tr>" + "".join(cell(i, j, c) for j, c in enumerate(row)) + "</tr>" for i, row in enumerate(self.rows))
         cap = f"\n<p class='caption'>{html.escape(self.caption)}</p>" if self.caption else ""
-        return f"<table>\n<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n</tbody>\n</table>{cap}"
+        title = f"<caption>{html.escape(self.title)}</caption>" if self.title else ""
+        return f"<table>{title}\n<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n</tbody>\n</table>{cap}"

@@ -30,7 +30,9 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _write_map(cfg: ActuatorConfig, out: str, nx: int = 256, nq: int = 256, plots: bool = True) -> str:
+def _write_map(
+    cfg: ActuatorConfig, out: str, nx: int = 256, nq: int = 256, plots: bool = True, fmt: str = "png", dpi=None
+) -> str:
     """Build and save the torque map of ``cfg`` into ``out`` with a summary (and Figs. 5c, 7, 8)."""
     from .mechanics import TorqueMap, Vsam
 
@@ -58,7 +60,7 @@ def _write_map(cfg: ActuatorConfig, out: str, nx: int = 256, nq: int = 256, plot
     if plots:
         from .plots import write_mechanics_figures
 
-        for p in write_mechanics_figures(vsam, out, m):
+        for p in write_mechanics_figures(vsam, out, m, fmt=fmt, dpi=dpi):
             lines.append(f"- figure: `{p}`")
     text = "\n".join(lines) + "\n"
     with open(os.path.join(out, "summary.md"), "w") as f:
@@ -67,7 +69,7 @@ def _write_map(cfg: ActuatorConfig, out: str, nx: int = 256, nq: int = 256, plot
 
 
 def _cmd_map_build(args: argparse.Namespace) -> int:
-    print(_write_map(_config(args.config), args.out, args.nx, args.nq, args.plots), end="")
+    print(_write_map(_config(args.config), args.out, args.nx, args.nq, args.plots, args.format, args.dpi), end="")
     return 0
 
 
@@ -86,7 +88,7 @@ def _cmd_plots(args: argparse.Namespace) -> int:
     from .mechanics import Vsam
     from .plots import write_mechanics_figures
 
-    for p in write_mechanics_figures(Vsam(_config(args.config)), args.out):
+    for p in write_mechanics_figures(Vsam(_config(args.config)), args.out, fmt=args.format, dpi=args.dpi):
         print(p)
     return 0
 
@@ -121,6 +123,26 @@ def _settings(items: list[str]) -> dict:
         except ValueError:
             raise VsseaError(f"--set {item!r}: bad value {val!r}") from None
     return out
+
+
+def _print_headline(run) -> None:
+    """The run's headline metrics (:func:`vssea.analysis.headline`), one per line."""
+    from .analysis import headline
+
+    for what, value, unit in headline(run):
+        if isinstance(value, str):
+            print(f"- {what}: {value}")
+        elif value == float("inf"):
+            print(f"- {what}: never (still outside at the end)")
+        else:
+            print(f"- {what}: {value:.4g} {unit}".rstrip())
+
+
+def _save_run(run, folder: str, stem: str, args: argparse.Namespace) -> tuple[str, str]:
+    """Save ``run`` compressed under ``folder`` (``OUT/runs``) with a name no earlier run uses."""
+    from .results import unique_base
+
+    return run.save(unique_base(folder, stem), compress=True, format=args.runs_format)
 
 
 def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
@@ -166,10 +188,11 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
     # Under runs/, never over an earlier run's log.
-    base = D._result.unique_base(runs, exp.label(mode, variant).replace("/", "_") + "_device")
     run = r.to_run(dev.config, experiment=exp.name, mode=mode, variant=variant, params=params)
-    data, side = run.save(base)
-    print(f"{r!r}\n- stop: {r.summary['stop_reason']}\n- data: {data}\n- metadata: {side}")
+    data, side = _save_run(run, runs, exp.label(mode, variant).replace("/", "_") + "_device", args)
+    print(f"{r!r}\n- stop: {r.summary['stop_reason']}")
+    _print_headline(run)
+    print(f"- data: {data}\n- metadata: {side}")
     if r.summary.get("realtime") != "not_requested":
         print(f"- scheduling: {r.summary['realtime_reason']}")
     for f in r.faults:
@@ -241,26 +264,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.device or args.device_config:
         return _cmd_run_device(args, exp, mode, variant)
     run = E.run(exp.name, mode, variant, config=_config(args.config), **_settings(args.set))
-    os.makedirs(args.out, exist_ok=True)
-    base = os.path.join(args.out, exp.label(mode, variant).replace("/", "_"))
-    data, side = run.save(base)
-    print(f"{run!r}\n- data: {data}\n- metadata: {side}")
+    # Under OUT/runs/, compressed, never over an earlier run (as reproduce and the device path write).
+    data, side = _save_run(run, os.path.join(args.out, "runs"), exp.label(mode, variant).replace("/", "_"), args)
+    print(repr(run))
+    _print_headline(run)
+    print(f"- data: {data}\n- metadata: {side}")
     if args.plot:
-        import matplotlib.pyplot as plt
+        from .figures import run_overview, save_figure
 
-        fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True, constrained_layout=True)
-        for ch in ("ref", "q_g", "q_l", "deflection") if run.spec.get("mode") != "torque" else ("q_g", "q_l"):
-            axes[0].plot(run.t, run[ch], label=ch)
-        axes[0].set(ylabel="angle [rad]", title=run.label)
-        for ch in ("tau_s", "tau_l", "i_m2"):
-            axes[1].plot(run.t, run[ch], label=f"{ch} [{run.units[ch]}]")
-        axes[1].set(xlabel="time [s]", ylabel="torque [Nm] / current [A]")
-        for ax in axes:
-            ax.legend(fontsize=7)
-            ax.grid(alpha=0.3)
-        fig.savefig(base + ".png", dpi=90)
-        print(f"- figure: {base}.png")
+        path = save_figure(run_overview(run), _base_of(data), args.format, args.dpi)
+        print(f"- figure: {path}")
     return 0
+
+
+def _base_of(data_path: str) -> str:
+    from .results import _base
+
+    return _base(data_path)
 
 
 def _cmd_experiments(args: argparse.Namespace) -> int:
@@ -283,7 +303,14 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .simulation import Simulator
 
     cfg = _config(args.config)
-    res = report.reproduce(args.out, progress=not args.quiet, simulator=Simulator(cfg))
+    res = report.reproduce(
+        args.out,
+        progress=not args.quiet,
+        simulator=Simulator(cfg),
+        fmt=args.format,
+        dpi=args.dpi,
+        runs_format=args.runs_format,
+    )
     # The torque map and its summary (the report already holds Figs. 5c, 7, 8).
     _write_map(cfg, args.out, plots=False)
     held = sum(c.holds for c in res["claims"])
@@ -302,7 +329,7 @@ def _cmd_datasheet(args: argparse.Namespace) -> int:
     sheet = D.datasheet(simulator=sim)
     print(D.to_markdown(sheet))
     if args.out:
-        for p in D.write(sheet, args.out, plots=not args.no_plots, map=sim.map):
+        for p in D.write(sheet, args.out, plots=not args.no_plots, map=sim.map, fmt=args.format, dpi=args.dpi):
             print(f"- wrote {p}")
     return 0
 
@@ -480,6 +507,44 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _figure_args(p: argparse.ArgumentParser) -> None:
+    """``--format`` and ``--dpi`` of every command that writes figures."""
+    from .figures import DEFAULT_DPI, FORMATS
+
+    p.add_argument(
+        "--format",
+        choices=FORMATS,
+        default="png",
+        help="file format of the figures: png (default), svg or pdf (vector; dense point clouds are embedded as images)",
+    )
+    p.add_argument(
+        "--dpi",
+        type=_dpi_arg,
+        default=DEFAULT_DPI,
+        help=f"resolution of the PNG figures and of the images inside SVG / PDF, dots per inch (default {DEFAULT_DPI:g})",
+    )
+
+
+def _dpi_arg(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not 20 <= v <= 1200:
+        raise argparse.ArgumentTypeError(f"{text!r} is outside the allowed range [20, 1200] (dots per inch)")
+    return v
+
+
+def _runs_format_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--runs-format",
+        choices=("csv", "parquet"),
+        default="csv",
+        help="data files of the runs: csv (gzip-compressed CSV, default) or parquet (smaller and faster; needs pyarrow: "
+        'pip install "vssea[parquet]"); each with its JSON sidecar',
+    )
+
+
 def _link_args(p: argparse.ArgumentParser) -> None:
     """The link and clock options of ``run --device`` and ``calibrate``."""
     p.add_argument(
@@ -543,7 +608,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="vssea-out", help="output folder (default: vssea-out)")
     b.add_argument("--nx", type=int, default=256, help="roller positions (default 256)")
     b.add_argument("--nq", type=int, default=256, help="deflections (default 256)")
-    b.add_argument("--plots", action="store_true", help="also write Figs. 5c, 7 and 8 as PNG")
+    b.add_argument("--plots", action="store_true", help="also write Figs. 5c, 7 and 8")
+    _figure_args(b)
     b.set_defaults(func=_cmd_map_build)
 
     cp = sub.add_parser("config", help="actuator configurations").add_subparsers(dest="config_command", required=True)
@@ -557,6 +623,7 @@ def _parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plots", help="write the mechanism figures (Figs. 5c, 7, 8)")
     pl.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
     pl.add_argument("--out", default="vssea-out", help="output folder")
+    _figure_args(pl)
     pl.set_defaults(func=_cmd_plots)
 
     r = sub.add_parser("run", help="run one of the paper's experiments (fig9 ... fig15) and save it (CSV + JSON)")
@@ -568,7 +635,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
     r.add_argument("--out", default="vssea-out", help="output folder (default: vssea-out)")
-    r.add_argument("--plot", action="store_true", help="also write a PNG of the main channels")
+    r.add_argument("--plot", action="store_true", help="also write a figure of the main channels next to the run")
+    _figure_args(r)
+    _runs_format_arg(r)
     r.add_argument(
         "--device",
         metavar="ADDR",
@@ -639,12 +708,15 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", default="vssea-out", help="output folder (default: vssea-out)")
     rp.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
     rp.add_argument("--quiet", action="store_true", help="no progress bar")
+    _figure_args(rp)
+    _runs_format_arg(rp)
     rp.set_defaults(func=_cmd_reproduce)
 
     ds = sub.add_parser("datasheet", help="the VSA datasheet (Grioli et al.) and the paper's Table I row, computed")
     ds.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
     ds.add_argument("--out", help="also write DIR/datasheet.md, datasheet.json, the families and tables as CSV and the figures")
-    ds.add_argument("--no-plots", action="store_true", help="with --out: no PNG figures")
+    ds.add_argument("--no-plots", action="store_true", help="with --out: no figures")
+    _figure_args(ds)
     ds.set_defaults(func=_cmd_datasheet)
 
     em = sub.add_parser(
@@ -743,7 +815,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return args.func(args)
-    except (VsseaError, OSError) as e:
+    except (VsseaError, OSError, ImportError) as e:  # ImportError: an optional dependency (pyarrow) is missing
         print(f"vssea: error: {e}", file=sys.stderr)
         return 2
 

@@ -23,6 +23,7 @@ import numpy as np
 from . import analysis as A
 from . import experiments as E
 from ._core import __version__
+from ._figstyle import DEFAULT_DPI
 from ._tables import Table
 from .simulation import SOFT, STIFF, Simulator, profiles
 
@@ -808,34 +809,47 @@ def _sensitivity_blocks(rows: list[dict], chosen: float, figure: str | None) -> 
 def _claims_table(claims: list[Claim]) -> Table:
     rows = [[c.id, c.figure, c.paper, c.ours, "yes" if c.holds else "no", c.note] for c in claims]
     bold = {(i, 4) for i, c in enumerate(claims) if not c.holds}
-    return Table("Claims of Section IV", ["claim", "figure", "paper", "ours", "holds", "note"], rows, emphasis=bold)
+    verdicts = {(i, 4): "verdict-yes" if c.holds else "verdict-no" for i, c in enumerate(claims)}
+    return Table(
+        "Claims of Section IV", ["claim", "figure", "paper", "ours", "holds", "note"], rows, emphasis=bold, classes=verdicts
+    )
 
 
 def _table(claims: list[Claim]) -> str:
     return _claims_table(claims).markdown()
 
 
+#: Figure file stem -> caption in the report.
 _FIGURE_CAPTIONS = {
-    "fig5c_torque_components.png": "Fig. 5c: output torque and the part carried by the lateral force (model).",
-    "fig7_torque_stiffness.png": "Fig. 7: torque and stiffness over deflection, LDM (solid) against the paper's SDM (dashed).",
-    "fig8_motor2_load.png": "Fig. 8: disturbance torque on motor 2 and the static output torque.",
-    "fig9.png": "Fig. 9: gear-position PID (Eq. 12) under load, a) stiff, b) soft.",
-    "fig10.png": "Fig. 10: link-position PID (Eq. 13) under load, a) stiff, b) soft.",
-    "fig11.png": "Fig. 11: (1 - cos) trajectory tracking, soft / stiff at 0.1 / 1 Hz.",
-    "fig12.png": "Fig. 12: force control by the deflection PID (Eq. 14), regulation / tracking, soft / stiff.",
-    "fig13.png": "Fig. 13: stiffness modulation at equilibrium, 0.1 / 1 Hz.",
-    "fig14.png": "Fig. 14: 10 % stiffness modulation at a non-equilibrium position, stiff / soft.",
-    "fig15.png": "Fig. 15: energy of the stiffness modulation against the energy stored in the springs.",
-    "motors_speed_torque.png": "The motors' speed-torque lines: the catalogue's at the nominal voltage, the model's at the "
+    "fig5c_torque_components": "Fig. 5c: output torque and the part carried by the lateral force (model); each setting "
+    "solid inside its safe deflection, dotted past it, a bar where its safe range ends.",
+    "fig7_torque_stiffness": "Fig. 7a: torque and stiffness over deflection, LDM (solid inside the safe deflection, dotted "
+    "past it) against the paper's SDM (dashed).",
+    "fig8_motor2_load": "Fig. 8: disturbance torque on motor 2 and the static output torque (dotted: past the safe deflection).",
+    "fig9": "Fig. 9: gear-position PID (Eq. 12) under load, a) stiff, b) soft: angles and torques.",
+    "fig10": "Fig. 10: link-position PID (Eq. 13) under load, a) stiff, b) soft: angles and torques.",
+    "fig11": "Fig. 11: (1 - cos) trajectory tracking, soft / stiff at 0.1 / 1 Hz.",
+    "fig12": "Fig. 12: force control by the deflection PID (Eq. 14), regulation / tracking, soft / stiff; the deflection "
+    "against its reference and the spring torque in their own panels.",
+    "fig13": "Fig. 13: stiffness modulation at equilibrium, 0.1 / 1 Hz; the motor-2 current raw (it hunts by one encoder "
+    "count) and filtered.",
+    "fig14": "Fig. 14: 10 % stiffness modulation at a non-equilibrium position, stiff / soft; the motor-2 current raw and "
+    "filtered.",
+    "fig15": "Fig. 15: energy of the stiffness modulation against the energy stored in the springs.",
+    "motors_speed_torque": "The motors' speed-torque lines: the catalogue's at the nominal voltage, the model's at the "
     "nominal voltage and at the driver's output voltage with its current limits, the simulated spin-up at the peak current, "
     "and where the paper's experiments run.",
-    "fig11_reachable.png": "Fig. 11 within motor 1's reach (the runs the Fig. 11 claims are judged on): 2 pi at the "
+    "fig11_reachable": "Fig. 11 within motor 1's reach (the runs the Fig. 11 claims are judged on): 2 pi at the "
     "frequency, and 1 Hz at the amplitude, whose peak speed motor 1 can give.",
-    "fig7bc_stiffness_modulation.png": "Fig. 7b, c: 90 % and 70 % stiffness modulation at three deflections, by stiffness "
+    "fig7bc_stiffness_modulation": "Fig. 7b, c: 90 % and 70 % stiffness modulation at three deflections, by stiffness "
     "control at the deflection (the map's inverse in both arguments).",
-    "datasheet_families.png": "Datasheet: torque-deflection and stiffness-deflection families.",
-    "datasheet_energy.png": "Datasheet: energy to change stiffness per step, and power to hold it over deflection.",
+    "datasheet_families": "Datasheet: torque-deflection and stiffness-deflection families.",
+    "datasheet_energy": "Datasheet: energy to change stiffness per step, and power to hold it over deflection.",
 }
+
+
+def _caption(path: str) -> str:
+    return _FIGURE_CAPTIONS[os.path.splitext(os.path.basename(path))[0]]
 
 
 def _md(blocks) -> str:
@@ -846,6 +860,8 @@ def _md(blocks) -> str:
             out.append("#" * int(kind[1]) + " " + b[1])
         elif kind == "p":
             out.append(b[1])
+        elif kind == "meta":
+            out.append("\n".join(f"- {k}: {v}" for k, v in b[1].items()))
         elif kind == "table":
             out.append(f"**{b[1].title}**\n\n{b[1].markdown()}")
         elif kind == "figure":
@@ -866,37 +882,117 @@ def _inline_html(text: str) -> str:
 _CSS = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;line-height:1.4;color:#222}
 table{border-collapse:collapse;margin:0.5em 0 1.5em;font-size:0.85em}th,td{border:1px solid #bbb;padding:3px 6px;
 vertical-align:top;text-align:left}th{background:#eee}tr:nth-child(even) td{background:#fafafa}
+caption{text-align:left;font-weight:bold;font-size:1.1em;padding:0.3em 0}
+td.verdict-yes{background:#dcefdc;color:#1b5e20}td.verdict-no{background:#f9d6d5;color:#8b1a1a;font-weight:bold}
 figure{margin:1em 0 2em}figure img{max-width:100%;border:1px solid #ddd}figcaption{font-size:0.9em;color:#444}
-.caption{font-size:0.85em;color:#444;margin-top:-1em}code{background:#f3f3f3;padding:0 3px}"""
+.caption{font-size:0.85em;color:#444;margin-top:-1em}code{background:#f3f3f3;padding:0 3px}
+dl.meta{display:grid;grid-template-columns:max-content auto;gap:0 1em;font-size:0.9em}dl.meta dt{font-weight:bold}
+dl.meta dd{margin:0}nav.contents{background:#f6f6f6;padding:0.5em 1.5em;border:1px solid #ddd}nav.contents ol{margin:0.2em 0}"""
+
+#: The image type a browser is given for each figure format (a PDF is shown by its PNG preview).
+_MIME = {".png": "image/png", ".svg": "image/svg+xml"}
 
 
-def _html(blocks, title: str) -> str:
+def _slug(text: str, used: set[str]) -> str:
+    import re
+
+    base = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-") or "section"
+    slug, n = base, 1
+    while slug in used:
+        n += 1
+        slug = f"{base}-{n}"
+    used.add(slug)
+    return slug
+
+
+def _html(blocks, title: str, previews: dict | None = None) -> str:
+    """The self-contained page: a contents list of every h2 (and its h3s) after the title and the
+    run's facts, each figure embedded (a PDF by its PNG preview from ``previews``) and linked to its
+    file, table titles as captions (so the heading levels run h1, h2, h3 without a gap)."""
     import base64
     import html
 
+    previews = previews or {}
+    used: set[str] = set()
+    ids = [_slug(b[1], used) if b[0] in ("h2", "h3") else None for b in blocks]
+    toc, open_sub = [], False
+    for b, slug in zip(blocks, ids, strict=True):
+        if b[0] == "h2":
+            if open_sub:
+                toc.append("</ol></li>")
+                open_sub = False
+            elif toc:
+                toc.append("</li>")
+            toc.append(f"<li><a href='#{slug}'>{_inline_html(b[1])}</a>")
+        elif b[0] == "h3":
+            if not open_sub:
+                toc.append("<ol>")
+                open_sub = True
+            toc.append(f"<li><a href='#{slug}'>{_inline_html(b[1])}</a></li>")
+    if toc:
+        toc.append("</ol></li>" if open_sub else "</li>")
     out = [
         "<!DOCTYPE html>",
         "<html lang='en'><head><meta charset='utf-8'>",
         f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>",
     ]
-    for b in blocks:
+    contents = "<nav class='contents'><h2 id='contents'>Contents</h2><ol>" + "".join(toc) + "</ol></nav>"
+    placed = False
+    for b, slug in zip(blocks, ids, strict=True):
         kind = b[0]
-        if kind in ("h1", "h2", "h3"):
-            out.append(f"<{kind}>{_inline_html(b[1])}</{kind}>")
+        if kind in ("h2", "h3") and not placed:
+            out.append(contents)
+            placed = True
+        if kind == "h1":
+            out.append(f"<h1>{_inline_html(b[1])}</h1>")
+        elif kind in ("h2", "h3"):
+            out.append(f"<{kind} id='{slug}'>{_inline_html(b[1])}</{kind}>")
         elif kind == "p":
             out.append(f"<p>{_inline_html(b[1])}</p>")
+        elif kind == "meta":
+            items = "".join(f"<dt>{html.escape(k)}</dt><dd>{_inline_html(str(v))}</dd>" for k, v in b[1].items())
+            out.append(f"<dl class='meta'>{items}</dl>")
         elif kind == "table":
-            out.append(f"<h4>{html.escape(b[1].title)}</h4>\n{b[1].html()}")
+            out.append(b[1].html())
         elif kind == "figure":
-            name = os.path.basename(b[1])
-            with open(b[1], "rb") as f:
-                data = base64.b64encode(f.read()).decode("ascii")
+            path, name = b[1], os.path.basename(b[1])
+            ext = os.path.splitext(path)[1]
+            if ext in _MIME:
+                with open(path, "rb") as f:
+                    mime, data = _MIME[ext], f.read()
+            else:
+                mime, data = "image/png", previews[path]
+            src = base64.b64encode(data).decode("ascii")
             out.append(
-                f"<figure><img src='data:image/png;base64,{data}' alt='{html.escape(name)}'>"
+                f"<figure><img src='data:{mime};base64,{src}' alt='{html.escape(name)}'>"
                 f"<figcaption>{_inline_html(b[2])} (<a href='{html.escape(name)}'>{html.escape(name)}</a>)</figcaption></figure>"
             )
+    if not placed:
+        out.append(contents)
     out.append("</body></html>")
     return "\n".join(out) + "\n"
+
+
+def _commit() -> str:
+    """The git commit this vssea runs from, when it runs from a checkout of its own repository (an
+    installed wheel has none); ``(with uncommitted changes)`` when the tracked files differ from it."""
+    import subprocess
+
+    here = os.path.dirname(os.path.abspath(__file__))
+
+    def git(*args):
+        return subprocess.run(["git", "-C", here, *args], capture_output=True, text=True, timeout=30)
+
+    try:
+        top = git("rev-parse", "--show-toplevel")
+        # Only our own checkout counts: a wheel installed in some other project's folder is not it.
+        if top.returncode or os.path.realpath(os.path.join(top.stdout.strip(), "python", "vssea")) != os.path.realpath(here):
+            return "not recorded (vssea is not running from its git checkout)"
+        head = git("rev-parse", "HEAD").stdout.strip()
+        dirty = git("status", "--porcelain", "--untracked-files=no").stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "not recorded (git is not available)"
+    return head + (" (with uncommitted changes)" if dirty else "")
 
 
 def _write_csv(path: str, rows: list[dict], units: dict) -> str:
@@ -1007,134 +1103,181 @@ def reproduce(
     progress: bool = True,
     simulator: Simulator | None = None,
     sensitivity=SENSITIVITY_DAMPING,
+    fmt: str = "png",
+    dpi: float | None = None,
+    runs_format: str = "csv",
 ) -> dict:
-    """Run everything and write it into ``out``: the runs (``runs/*.csv.gz`` + ``.json``), Figs. 9-15
-    (``figN.png``), the mechanism figures (Figs. 5c, 7, 8), Fig. 7b, c as stiffness-control runs
-    (``fig7bc_stiffness_modulation.png``), the motors' speed-torque lines (``motors_speed_torque.png``),
+    """Run everything and write it into ``out``: the runs (``runs/*.csv.gz`` or, with
+    ``runs_format="parquet"``, ``runs/*.parquet``, each with its ``.json``), Figs. 9-15 (``figN``),
+    the mechanism figures (Figs. 5c, 7, 8), Fig. 7b, c as stiffness-control runs
+    (``fig7bc_stiffness_modulation``), the motors' speed-torque lines (``motors_speed_torque``),
     the datasheet (:func:`vssea.datasheet.write`), the relative-damping sensitivity
-    (``sensitivity_relative_damping.csv`` / ``.png``; ``sensitivity``: the values, Nm s/rad, ``()`` to
-    skip) and the report as ``report.md`` and ``report.html`` (self-contained: figures embedded as PNG,
-    each linked to its file).
+    (``sensitivity_relative_damping.csv`` and its figure; ``sensitivity``: the values, Nm s/rad,
+    ``()`` to skip) and the report as ``report.md`` and ``report.html`` (self-contained: contents,
+    the run's date, vssea version, commit and run time, verdicts coloured, figures embedded and each
+    linked to its file). Figures as ``fmt`` (``png``, ``svg`` or ``pdf``; a PDF is shown in the
+    page by a PNG at the same ``dpi``). ``progress``: a bar that counts every run, saved run, figure
+    and file written (one step each).
 
     Returns ``{"claims", "report", "html", "figures", "runs", "datasheet", "sensitivity"}``.
     """
-    import matplotlib.pyplot as plt
+    import datetime as _dt
+    import time
 
     from . import datasheet as D
-    from .figures import fig7_modulation, relative_damping_figure, speed_torque, write_experiment_figures
+    from .figures import FIGURES, fig7_modulation, relative_damping_figure, save_figure, speed_torque, write_experiment_figures
+    from .figures import fig11 as fig11_figure
     from .mechanics import Vsam
     from .plots import write_mechanics_figures
-    from .results import Run
+    from .results import DATA_FORMATS, Run
 
+    if runs_format not in DATA_FORMATS:
+        raise ValueError(f"runs_format = {runs_format!r}: expected one of {', '.join(DATA_FORMATS)}")
+    if fmt not in ("png", "svg", "pdf"):
+        raise ValueError(f"fmt = {fmt!r}: expected one of png, svg, pdf")
+    started = time.monotonic()
     out = os.fspath(out)
     os.makedirs(os.path.join(out, "runs"), exist_ok=True)
     sim = simulator or Simulator()
     cfg = sim.config
-    total = sum(len(e.panels()) for n, e in E.EXPERIMENTS.items() if n != "fig15") + len(side_specs(cfg)) + len(sensitivity) + 3
-    bar = _bar(total, progress)
-    runs, side = run_all(sim, progress=lambda label: bar.update(1))
-    saved = []
-    for name, panels in runs.items():
-        if name == "fig15":
-            continue
-        for r in panels.values():
-            saved.append(r.save(os.path.join(out, "runs", r.label.replace("/", "_")), compress=True)[1])
-    for key, r in side.items():
-        saved.append(r.save(os.path.join(out, "runs", key), compress=True)[1])
-    mechanism = write_mechanics_figures(Vsam(cfg), out, sim.map)
-    experiments = write_experiment_figures(runs, out)
-    sheet = D.datasheet(cfg, simulator=sim, runs=runs)
-    sheet_files = D.write(sheet, out, map=sim.map)
-    bar.update(1)
-    spin = motor_spin_ups(sim)
-    curves = motor_curves(sim, runs, spin)
-    for m, r in spin.items():
-        saved.append(
-            Run.from_sim(r, cfg, experiment=f"motor{m}_spin_up").save(
-                os.path.join(out, "runs", f"motor{m}_spin_up"), compress=True
-            )[1]
-        )
-    motors_fig = os.path.join(out, "motors_speed_torque.png")
-    fig = speed_torque(curves)
-    fig.savefig(motors_fig, dpi=90)
-    plt.close(fig)
-    bar.update(1)
-    from .figures import fig11 as fig11_figure
-
-    reach_fig = os.path.join(out, "fig11_reachable.png")
-    fig = fig11_figure(
-        {(m, v): side[f"fig11_{m}_{v}_reachable"] for m in ("soft", "stiff") for v in ("slow", "fast")},
-        "Fig. 11 within motor 1's reach: the paper's trajectories at the amplitude / frequency its back-EMF allows",
+    previews: dict = {}
+    n_runs = sum(len(e.panels()) for n, e in E.EXPERIMENTS.items() if n != "fig15") + len(side_specs(cfg))
+    total = (
+        2 * n_runs  # each run, then each saved
+        + 3  # the mechanism figures
+        + len(FIGURES)  # the experiment figures
+        + 1  # the datasheet computed
+        + 2  # its two figures (its data files with the first)
+        + 1  # the motor spin-ups
+        + 2  # ... saved
+        + 1  # the speed-torque figure
+        + 1  # Fig. 11 within reach
+        + 1  # the Fig. 7b, c runs
+        + 1  # ... their figure
+        + 1  # ... saved
+        + 1  # the claims evaluated
+        + len(sensitivity)  # the sensitivity's values
+        + (1 if len(sensitivity) else 0)  # its figure
+        + 1  # the report written
     )
-    fig.savefig(reach_fig, dpi=90)
-    plt.close(fig)
-    runs7 = fig7_modulation_runs(sim)
-    fig7_fig = os.path.join(out, "fig7bc_stiffness_modulation.png")
-    fig = fig7_modulation(runs7)
-    fig.savefig(fig7_fig, dpi=90)
-    plt.close(fig)
-    for (m, q), r in runs7.items():
-        key = f"fig7_modulation_{round(100 * m)}_{q:g}"
-        saved.append(Run.from_sim(r, cfg, experiment=key).save(os.path.join(out, "runs", key), compress=True)[1])
-    bar.update(1)
-    claims = evaluate_claims(runs, side, sheet=sheet) + motor_claims(curves, cfg)
-    sens = relative_damping_sensitivity(cfg, sensitivity, progress=lambda label: bar.update(1), map=sim.map)
-    bar.close()
-    sens_fig = None
-    if sens:
-        _write_csv(os.path.join(out, "sensitivity_relative_damping.csv"), sens, _SENSITIVITY_UNITS)
-        sens_fig = relative_damping_figure(
-            sens, os.path.join(out, "sensitivity_relative_damping.png"), cfg["vsam.relative_damping"]
+    step = _bar(total, progress)
+
+    def save(r: Run, name: str) -> str:
+        return r.save(os.path.join(out, "runs", name), compress=True, format=runs_format)[1]
+
+    saved = []
+    try:
+        runs, side = run_all(sim, progress=lambda label: step(f"ran {label}"))
+        for name, panels in runs.items():
+            if name == "fig15":
+                continue
+            for r in panels.values():
+                saved.append(save(r, r.label.replace("/", "_")))
+                step(f"saved {r.label}")
+        for key, r in side.items():
+            saved.append(save(r, key))
+            step(f"saved {key}")
+        figure_step = lambda name: step(f"drew {name}")  # noqa: E731
+        kw = {"fmt": fmt, "dpi": dpi, "previews": previews}
+        mechanism = write_mechanics_figures(Vsam(cfg), out, sim.map, progress=figure_step, **kw)
+        experiments = write_experiment_figures(runs, out, progress=figure_step, **kw)
+        sheet = D.datasheet(cfg, simulator=sim, runs=runs)
+        step("computed the datasheet")
+        sheet_files = D.write(sheet, out, map=sim.map, progress=figure_step, **kw)
+        spin = motor_spin_ups(sim)
+        step("ran the motor spin-ups")
+        curves = motor_curves(sim, runs, spin)
+        for m, r in spin.items():
+            saved.append(save(Run.from_sim(r, cfg, experiment=f"motor{m}_spin_up"), f"motor{m}_spin_up"))
+            step(f"saved motor{m}_spin_up")
+        motors_fig = save_figure(speed_torque(curves), os.path.join(out, "motors_speed_torque"), fmt, dpi, previews)
+        figure_step("motors_speed_torque")
+        reach = fig11_figure(
+            {(m, v): side[f"fig11_{m}_{v}_reachable"] for m in ("soft", "stiff") for v in ("slow", "fast")},
+            "Fig. 11 within motor 1's reach: the paper's trajectories at the amplitude / frequency its back-EMF allows",
         )
-    held = sum(c.holds for c in claims)
-    not_held = [c.id for c in claims if not c.holds]
-    sheet_figs = [p for p in sheet_files if p.endswith(".png")]
-    tables = D.tables(sheet)
-    feas = feasible_fig11(cfg)
-    blocks = [
-        ("h1", "vssea: reproduction of Sariyildiz et al., Section IV"),
-        (
-            "p",
-            f"vssea {__version__}, the paper prototype configuration (`config show`), the paper's gains; every number below "
-            "is computed from the runs in `runs/` (CSV + JSON sidecar, `vssea.results.Run.load`) and the model. "
-            "The datasheet's data files are `datasheet_*.csv` (units in the column names) and `datasheet.json`.",
-        ),
-        (
-            "p",
-            "The motors are electrical machines behind their drivers: motor 1 (EC 90 flat, 48 V supply) reaches "
-            f"{feas['reach']:.2f} rad/s at the output before its back-EMF uses the driver's voltage, and the harmonic drive "
-            f"loses {100 * (1 - cfg['gear.efficiency']):.0f} % of the torque it transmits while driving. Where a paper "
-            "trajectory "
-            f"is beyond that reach, the claim is judged where motor 1 can follow (1 Hz with K = {feas['fast_amplitude']:g} rad; "
-            f"2 pi at {feas['slow_frequency']:g} Hz) and the paper's case is shown beside it.",
-        ),
-        (
-            "p",
-            f"**{held} of {len(claims)} claims hold in the model.**"
-            + (f" Those that do not ({', '.join(not_held)}) are explained in the note column." if not_held else ""),
-        ),
-        ("h2", "Claims"),
-        ("table", _claims_table(claims)),
-        ("h2", "Datasheet (Grioli et al. 2015) and the paper's Table I row"),
-        *[("table", t) for t in tables],
-        *[("figure", p, _FIGURE_CAPTIONS[os.path.basename(p)]) for p in sheet_figs],
-        ("h2", "The motors: speed-torque lines"),
-        ("figure", motors_fig, _FIGURE_CAPTIONS["motors_speed_torque.png"]),
-    ]
-    if sens:
-        blocks += _sensitivity_blocks(sens, cfg["vsam.relative_damping"], sens_fig)
-    blocks += [("h2", "Figures: the mechanism (Section III)")]
-    blocks += [("figure", p, _FIGURE_CAPTIONS[os.path.basename(p)]) for p in mechanism]
-    blocks += [("figure", fig7_fig, _FIGURE_CAPTIONS["fig7bc_stiffness_modulation.png"]), ("p", fig7_summary(runs7))]
-    blocks += [("h2", "Figures: the experiments (Section IV)")]
-    blocks += [("figure", p, _FIGURE_CAPTIONS[os.path.basename(p)]) for p in experiments]
-    blocks += [("figure", reach_fig, _FIGURE_CAPTIONS["fig11_reachable.png"])]
-    report = os.path.join(out, "report.md")
-    with open(report, "w") as f:
-        f.write(_md(blocks))
-    page = os.path.join(out, "report.html")
-    with open(page, "w") as f:
-        f.write(_html(blocks, "vssea: reproduction of Sariyildiz et al."))
+        reach_fig = save_figure(reach, os.path.join(out, "fig11_reachable"), fmt, dpi, previews)
+        figure_step("fig11_reachable")
+        runs7 = fig7_modulation_runs(sim)
+        step("ran Fig. 7b, c")
+        fig7_fig = save_figure(fig7_modulation(runs7), os.path.join(out, "fig7bc_stiffness_modulation"), fmt, dpi, previews)
+        figure_step("fig7bc_stiffness_modulation")
+        for (m, q), r in runs7.items():
+            key = f"fig7_modulation_{round(100 * m)}_{q:g}"
+            saved.append(save(Run.from_sim(r, cfg, experiment=key), key))
+        step("saved the Fig. 7b, c runs")
+        claims = evaluate_claims(runs, side, sheet=sheet) + motor_claims(curves, cfg)
+        step("evaluated the claims")
+        sens = relative_damping_sensitivity(cfg, sensitivity, progress=lambda label: step(f"sensitivity {label}"), map=sim.map)
+        sens_fig = None
+        if sens:
+            _write_csv(os.path.join(out, "sensitivity_relative_damping.csv"), sens, _SENSITIVITY_UNITS)
+            sens_fig = relative_damping_figure(
+                sens, os.path.join(out, "sensitivity_relative_damping"), cfg["vsam.relative_damping"], fmt, dpi, previews
+            )
+            figure_step("sensitivity_relative_damping")
+        held = sum(c.holds for c in claims)
+        not_held = [c.id for c in claims if not c.holds]
+        sheet_figs = [p for p in sheet_files if p.endswith("." + fmt)]
+        tables = D.tables(sheet)
+        feas = feasible_fig11(cfg)
+        meta = {
+            "generated": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "vssea version": __version__,
+            "commit": _commit(),
+            "run time": f"{time.monotonic() - started:.0f} s (every run, figure and file of this report)",
+            "runs": f"{len(saved)} in `runs/` ({runs_format}, each with its JSON sidecar)",
+            "figures": f"{fmt.upper()}"
+            + (f" at {dpi or DEFAULT_DPI:g} dpi" if fmt == "png" else f", images inside at {dpi or DEFAULT_DPI:g} dpi"),
+        }
+        blocks = [
+            ("h1", "vssea: reproduction of Sariyildiz et al., Section IV"),
+            ("meta", meta),
+            (
+                "p",
+                f"vssea {__version__}, the paper prototype configuration (`config show`), the paper's gains; every number "
+                "below is computed from the runs in `runs/` (data file + JSON sidecar, `vssea.results.Run.load`) and the "
+                "model. The datasheet's data files are `datasheet_*.csv` (units in the column names) and `datasheet.json`.",
+            ),
+            (
+                "p",
+                "The motors are electrical machines behind their drivers: motor 1 (EC 90 flat, 48 V supply) reaches "
+                f"{feas['reach']:.2f} rad/s at the output before its back-EMF uses the driver's voltage, and the harmonic "
+                f"drive loses {100 * (1 - cfg['gear.efficiency']):.0f} % of the torque it transmits while driving. Where a "
+                "paper trajectory is beyond that reach, the claim is judged where motor 1 can follow (1 Hz with "
+                f"K = {feas['fast_amplitude']:g} rad; 2 pi at {feas['slow_frequency']:g} Hz) and the paper's case is shown "
+                "beside it.",
+            ),
+            (
+                "p",
+                f"**{held} of {len(claims)} claims hold in the model.**"
+                + (f" Those that do not ({', '.join(not_held)}) are explained in the note column." if not_held else ""),
+            ),
+            ("h2", "Claims"),
+            ("table", _claims_table(claims)),
+            ("h2", "Datasheet (Grioli et al. 2015) and the paper's Table I row"),
+            *[("table", t) for t in tables],
+            *[("figure", p, _caption(p)) for p in sheet_figs],
+            ("h2", "The motors: speed-torque lines"),
+            ("figure", motors_fig, _caption(motors_fig)),
+        ]
+        if sens:
+            blocks += _sensitivity_blocks(sens, cfg["vsam.relative_damping"], sens_fig)
+        blocks += [("h2", "Figures: the mechanism (Section III)")]
+        blocks += [("figure", p, _caption(p)) for p in mechanism]
+        blocks += [("figure", fig7_fig, _caption(fig7_fig)), ("p", fig7_summary(runs7))]
+        blocks += [("h2", "Figures: the experiments (Section IV)")]
+        blocks += [("figure", p, _caption(p)) for p in experiments]
+        blocks += [("figure", reach_fig, _caption(reach_fig))]
+        report = os.path.join(out, "report.md")
+        with open(report, "w") as f:
+            f.write(_md(blocks))
+        page = os.path.join(out, "report.html")
+        with open(page, "w") as f:
+            f.write(_html(blocks, "vssea: reproduction of Sariyildiz et al.", previews))
+        step("wrote the report")
+    finally:
+        step.close()
     figures = mechanism + [fig7_fig, motors_fig] + experiments + [reach_fig] + sheet_figs + ([sens_fig] if sens_fig else [])
     return {
         "claims": claims,
@@ -1147,19 +1290,30 @@ def reproduce(
     }
 
 
-class _NoBar:
-    def update(self, n):
-        pass
+class _Steps:
+    """The progress of :func:`reproduce`: one step per run, saved run, figure and file, the last
+    finished step's name beside the bar (tqdm on stderr; silent without tqdm or when disabled)."""
 
-    def close(self):
-        pass
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.done, self._bar = total, 0, None
+        if enabled:
+            try:
+                from tqdm import tqdm
+            except ImportError:
+                tqdm = None
+            if tqdm is not None:
+                self._bar = tqdm(total=total, desc="vssea reproduce", unit="step")
+
+    def __call__(self, label: str) -> None:
+        self.done += 1
+        if self._bar is not None:
+            self._bar.set_postfix_str(label, refresh=False)
+            self._bar.update(1)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
 
 
-def _bar(total: int, enabled: bool):
-    if not enabled:
-        return _NoBar()
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return _NoBar()
-    return tqdm(total=total, desc="vssea reproduce", unit="run")
+def _bar(total: int, enabled: bool) -> _Steps:
+    return _Steps(total, enabled)
