@@ -26,9 +26,11 @@ from ._core import ActuatorConfig
 __all__ = ["DENSITY", "Part", "Structure", "mass_model", "torque_density", "total_mass"]
 
 DENSITY = {
-    "spring steel": (7850.0, "51CrV4 (1.8159), EN 10083-3 data sheet: 7.85 t/m^3 [C] (docs/catalogue.md section 6)"),
+    # Sources in detail: docs/catalogue.md sections 6 (spring steel) and 5 (steel); the strings are
+    # what the report shows, so they name the source themselves.
+    "spring steel": (7850.0, "51CrV4 (1.8159), EN 10083-3 data sheet: 7.85 t/m^3 [C]"),
     "bearing steel": (7810.0, "100Cr6 (1.3505): 7.81 t/m^3 [M]"),
-    "steel": (7850.0, "carbon steel, 7.85 t/m^3 (the FANUC servo manual's 7.8 t/m^3 for screws, docs/catalogue.md section 5)"),
+    "steel": (7850.0, "carbon steel, 7.85 t/m^3 (the FANUC servo manual's 7.8 t/m^3 for screws)"),
     "aluminium": (2700.0, "6061-T6: 2.70 t/m^3 [M]"),
     "FR-4": (1850.0, "glass-epoxy circuit board: 1.85 t/m^3 [M]"),
 }
@@ -119,6 +121,7 @@ def mass_model(config: ActuatorConfig | None = None, structure: Structure | None
     cfg = config if config is not None else ActuatorConfig.paper_prototype()
     s = structure if structure is not None else Structure()
     steel, alu = DENSITY["steel"][0], DENSITY["aluminium"][0]
+    # Sources in detail: docs/catalogue.md sections 1 (motor 1), 4 (harmonic drive), 2 (motor 2).
     parts = [
         Part(
             "motor 1: maxon EC 90 flat 90 W, 48 V (244879)",
@@ -127,8 +130,7 @@ def mass_model(config: ActuatorConfig | None = None, structure: Structure | None
             0.648,
             0.600,
             0.648,
-            "648 g, maxon catalogue sheet quoted by a public repository [T]; another third-party list gives ~600 g "
-            "(docs/catalogue.md section 1)",
+            "648 g, maxon catalogue sheet quoted by a public repository [T]; another third-party list gives ~600 g",
         ),
         Part(
             "harmonic drive: CSG-20-100-2UH unit (with its output cross-roller bearing)",
@@ -137,7 +139,7 @@ def mass_model(config: ActuatorConfig | None = None, structure: Structure | None
             0.98,
             0.98,
             0.98,
-            "0.98 kg, Harmonic Drive CSG-2UH product page quoted by two public repositories [T] (docs/catalogue.md section 4)",
+            "0.98 kg, Harmonic Drive CSG-2UH product page quoted by two public repositories [T]",
         ),
         Part(
             "motor 2: maxon EC 60 flat 150 W, 24 V (625858)",
@@ -147,7 +149,7 @@ def mass_model(config: ActuatorConfig | None = None, structure: Structure | None
             0.350,
             0.470,
             "350 g, maxon sheet reproduced in R. Klein (2023), FAU master's thesis, Appendix B [T]; high: the 100 W "
-            "version's ~470 g [M] (docs/catalogue.md section 2)",
+            "version's ~470 g [M]",
         ),
     ]
     # The leaves: volume from their profile (uniform or not), spring steel.
