@@ -83,6 +83,8 @@ def test_run_takes_the_limits_and_the_watchdog_and_a_partial_limits_table_overla
             "--watchdog-ms", "50", "--out", str(tmp_path), "--quiet",
         )  # fmt: skip
         assert r.returncode == 0, r.stdout + r.stderr
+        # The device run's headline metrics, from its measurements.
+        assert "- largest |meas_i_m2|" in r.stdout and "- faults: " in r.stdout, r.stdout
         path = tmp_path / "device.toml"
         dc = D.DeviceConfig(emu.address, actuator=vssea.ActuatorConfig.paper_prototype(), watchdog_timeout_us=40_000)
         dc.to_toml(path)
