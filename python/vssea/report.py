@@ -1136,6 +1136,7 @@ def reproduce(
     if fmt not in ("png", "svg", "pdf"):
         raise ValueError(f"fmt = {fmt!r}: expected one of png, svg, pdf")
     started = time.monotonic()
+    commit = _commit()  # at the start: the code that runs, not what the checkout holds when it ends
     out = os.fspath(out)
     os.makedirs(os.path.join(out, "runs"), exist_ok=True)
     sim = simulator or Simulator()
@@ -1224,7 +1225,7 @@ def reproduce(
         meta = {
             "generated": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "vssea version": __version__,
-            "commit": _commit(),
+            "commit": commit,
             "run time": f"{time.monotonic() - started:.0f} s (every run, figure and file of this report)",
             "runs": f"{len(saved)} in `runs/` ({runs_format}, each with its JSON sidecar)",
             "figures": f"{fmt.upper()}"
