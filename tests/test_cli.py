@@ -26,6 +26,18 @@ def test_map_build_with_plots(tmp_path):
     assert "21.00 Nm/rad" in (tmp_path / "summary.md").read_text()
 
 
+def test_plots_in_a_vector_format(tmp_path):
+    r = run("plots", "--out", str(tmp_path), "--format", "pdf", "--dpi", "72")
+    assert r.returncode == 0, r.stderr
+    names = ("fig5c_torque_components", "fig7_torque_stiffness", "fig8_motor2_load")
+    assert r.stdout.split() == [str(tmp_path / f"{n}.pdf") for n in names]
+    for n in names:
+        assert (tmp_path / f"{n}.pdf").read_bytes().startswith(b"%PDF")
+    assert not list(tmp_path.glob("*.png"))
+    bad = run("plots", "--out", str(tmp_path), "--dpi", "lots")
+    assert bad.returncode == 2 and "'lots' is outside the allowed range [20, 1200] (dots per inch)" in bad.stderr
+
+
 def test_config_show_validate_and_bad_file(tmp_path):
     r = run("config", "show")
     assert r.returncode == 0 and "[leaf]" in r.stdout
