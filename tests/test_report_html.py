@@ -23,13 +23,15 @@ class Page(HTMLParser):
     def __init__(self):
         super().__init__()
         self.headings, self.links, self.images, self.cells, self.meta = [], [], [], [], {}
-        self.contents_links = []
+        self.contents_links, self.ids = [], []
         self._stack, self._text, self._cls, self._dt, self._in_nav = [], "", None, None, False
 
     def handle_starttag(self, tag, attrs):
         a = dict(attrs)
         if tag == "nav":
             self._in_nav = True
+        if a.get("id") and not self._in_nav:
+            self.ids.append(a["id"])
         if tag in ("h1", "h2", "h3", "h4", "h5", "h6", "td", "dt", "dd"):
             self._stack.append((tag, a.get("id"), a.get("class")))
             self._text = ""
@@ -90,9 +92,12 @@ def test_headings_run_without_a_gap_and_contents_link_each(page):
     levels = [lv for lv, _, _ in p.headings]
     assert levels[0] == 1 and levels.count(1) == 1
     assert all(b - a <= 1 for a, b in zip(levels, levels[1:], strict=False)), levels
-    ids = [i for lv, i, _ in p.headings if lv >= 2 and i != "contents"]
-    assert len(set(ids)) == len(ids) == 4  # Claims, Figures, Vector, Claims again
-    assert p.contents_links == [f"#{i}" for i in ids]
+    heads = [i for lv, i, _ in p.headings if lv >= 2 and i != "contents"]
+    assert len(set(heads)) == len(heads) == 4  # Claims, Figures, Vector, Claims again
+    # The contents link every section, subsection, table and figure, in the page's order.
+    assert len(set(p.ids)) == len(p.ids) == 4 + 1 + 3
+    assert set(heads) < set(p.ids) and "claims-of-section-iv" in p.ids and "caption" in p.ids
+    assert p.contents_links == [f"#{i}" for i in p.ids]
 
 
 def test_verdicts_are_coloured(page):

@@ -180,9 +180,9 @@ def test_reproduce_end_to_end(tmp_path):
     html_text = (tmp_path / "report.html").read_text()
     levels = [int(h) for h in re.findall(r"<h([1-6])[ >]", html_text)]
     assert levels[0] == 1 and levels.count(1) == 1 and all(b - a <= 1 for a, b in zip(levels, levels[1:], strict=False))
-    ids = [i for i in re.findall(r"<h[23] id='([^']+)'", html_text) if i != "contents"]
+    ids = [i for i in re.findall(r"<(?:h[23]|div|figure) id='([^']+)'", html_text) if i != "contents"]
     nav = html_text.split("<nav class='contents'>", 1)[1].split("</nav>", 1)[0]
-    assert re.findall(r"href='#([^']+)'", nav) == ids and "sensitivity-the-relative-vsam-damping" in ids
+    assert re.findall(r"href='#([^']+)'", nav) == ids and "sensitivity-the-relative-vsam-damping" in ids and "fig-12" in ids
     assert html_text.count("class='verdict-no'") == sum(row[4] == "no" for row in claims[1:]) >= 1
     assert html_text.count("class='verdict-yes'") == sum(row[4] == "yes" for row in claims[1:])
     for fact in ("generated", "vssea version", "commit", "run time"):

@@ -906,29 +906,46 @@ def _slug(text: str, used: set[str]) -> str:
 
 
 def _html(blocks, title: str, previews: dict | None = None) -> str:
-    """The self-contained page: a contents list of every h2 (and its h3s) after the title and the
-    run's facts, each figure embedded (a PDF by its PNG preview from ``previews``) and linked to its
-    file, table titles as captions (so the heading levels run h1, h2, h3 without a gap)."""
+    """The self-contained page: a contents list of every section (h2) with its subsections, tables
+    and figures after the title and the run's facts, each figure embedded (a PDF by its PNG preview
+    from ``previews``) and linked to its file, table titles as captions (so the heading levels run
+    h1, h2, h3 without a gap)."""
     import base64
     import html
 
     previews = previews or {}
     used: set[str] = set()
-    ids = [_slug(b[1], used) if b[0] in ("h2", "h3") else None for b in blocks]
+
+    def entry(b) -> str | None:
+        """What the contents call a block: a heading's text, a table's title, a figure's name."""
+        if b[0] in ("h2", "h3"):
+            return b[1]
+        if b[0] == "table":
+            return b[1].title
+        if b[0] == "figure":
+            cap, head = b[2].rstrip("."), b[2].split(":", 1)[0]
+            if head.startswith("Fig.") and len(head) < 20:
+                return head
+            return cap if len(cap) <= 80 else cap[:70].rsplit(" ", 1)[0] + " ..."
+        return None
+
+    names = [entry(b) for b in blocks]
+    ids = [_slug(n, used) if n else None for n in names]
+    # Sections (h2) and, under each, its subsections, tables and figures.
     toc, open_sub = [], False
-    for b, slug in zip(blocks, ids, strict=True):
+    for b, name, slug in zip(blocks, names, ids, strict=True):
         if b[0] == "h2":
             if open_sub:
                 toc.append("</ol></li>")
                 open_sub = False
             elif toc:
                 toc.append("</li>")
-            toc.append(f"<li><a href='#{slug}'>{_inline_html(b[1])}</a>")
-        elif b[0] == "h3":
+            toc.append(f"<li><a href='#{slug}'>{_inline_html(name)}</a>")
+        elif name and toc:
             if not open_sub:
                 toc.append("<ol>")
                 open_sub = True
-            toc.append(f"<li><a href='#{slug}'>{_inline_html(b[1])}</a></li>")
+            toc.append(f"<li><a href='#{slug}'>{_inline_html(name)}</a></li>")
     if toc:
         toc.append("</ol></li>" if open_sub else "</li>")
     out = [
@@ -953,7 +970,7 @@ def _html(blocks, title: str, previews: dict | None = None) -> str:
             items = "".join(f"<dt>{html.escape(k)}</dt><dd>{_inline_html(str(v))}</dd>" for k, v in b[1].items())
             out.append(f"<dl class='meta'>{items}</dl>")
         elif kind == "table":
-            out.append(b[1].html())
+            out.append(f"<div id='{slug}'>{b[1].html()}</div>")
         elif kind == "figure":
             path, name = b[1], os.path.basename(b[1])
             ext = os.path.splitext(path)[1]
@@ -964,7 +981,7 @@ def _html(blocks, title: str, previews: dict | None = None) -> str:
                 mime, data = "image/png", previews[path]
             src = base64.b64encode(data).decode("ascii")
             out.append(
-                f"<figure><img src='data:{mime};base64,{src}' alt='{html.escape(name)}'>"
+                f"<figure id='{slug}'><img src='data:{mime};base64,{src}' alt='{html.escape(name)}'>"
                 f"<figcaption>{_inline_html(b[2])} (<a href='{html.escape(name)}'>{html.escape(name)}</a>)</figcaption></figure>"
             )
     if not placed:
