@@ -152,7 +152,10 @@ def test_fig12_spring_torque_has_its_own_labelled_axes(runs):
     assert "spring torque tau_s" in labels
     # The torque is never drawn in the deflection's units: the deflection axes hold only rad quantities.
     for ax in deflection_axes:
-        assert {line.get_label() for line in ax.lines} == {"deflection reference", "deflection q_l - q_g"}
+        ref, y = ax.lines
+        assert (ref.get_label(), y.get_label()) == ("deflection reference", "deflection q_l - q_g")
+        # The reference over the curve that tracks it: an exact track leaves both visible.
+        assert ref.get_zorder() > y.get_zorder() and ref.get_linestyle() == "--"
     plt.close(fig)
 
 

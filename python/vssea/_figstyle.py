@@ -4,6 +4,8 @@
 - **No legend over data.** Each figure has one legend, below its axes (matplotlib's
   ``outside lower center``, which constrained layout keeps clear of every axes), naming every
   series once; a quantity keeps its colour and line style across the panels of a figure.
+- **References on top.** A reference is black and dashed, drawn over the curve that tracks it,
+  so where the tracking is exact both stay visible.
 - **No twin axes.** A second quantity with another unit gets its own panel with its own labelled
   axis, so no curve can lie on another only because two autoscaled axes happen to line up.
 - **Panel letters.** The paper's letters where the paper has the figure (a, b, c in order

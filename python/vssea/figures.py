@@ -50,7 +50,7 @@ _NAMES = {
 
 
 def _angles(ax, run, measured: tuple[str, ...], title: str):
-    ax.plot(run.t, run["ref"], "--", color=COLOURS["ref"], lw=1, label="reference")
+    ax.plot(run.t, run["ref"], "--", color=COLOURS["ref"], lw=1, zorder=3, label="reference")
     for ch in measured:
         ax.plot(run.t, run[ch], color=COLOURS[ch], label=_NAMES[ch])
     ax.set(xlabel="time [s]", ylabel="angle [rad]", title=title)
@@ -110,7 +110,7 @@ def fig12(runs):
             r = runs[(mode, variant)]
             letter = "abcd"[k]
             ax, ax_t = axes[k, 0], axes[k, 1]
-            ax.plot(r.t, r["ref"], "--", color=COLOURS["ref"], lw=1, label="deflection reference")
+            ax.plot(r.t, r["ref"], "--", color=COLOURS["ref"], lw=1, zorder=3, label="deflection reference")
             ax.plot(r.t, r["deflection"], color=COLOURS["deflection"], label="deflection q_l - q_g")
             ax.set(xlabel="time [s]", ylabel="deflection [rad]", title=f"{letter}) {variant} control, {mode} mode: deflection")
             ax_t.plot(r.t, r["tau_s"], color=COLOURS["tau_s"], label=_NAMES["tau_s"])
@@ -147,7 +147,7 @@ def fig14(runs):
     for i, (mode, la, lb) in enumerate((("stiff", "a", "b"), ("soft", "c", "d"))):
         r = runs[(mode, None)]
         ax_k, ax_t, ax_i = axes[i]
-        ax_k.plot(r.t, r["ref_stiffness"], "--", color=COLOURS["ref"], lw=1, label="stiffness reference")
+        ax_k.plot(r.t, r["ref_stiffness"], "--", color=COLOURS["ref"], lw=1, zorder=3, label="stiffness reference")
         ax_k.plot(r.t, r["stiffness_zero"], color=COLOURS["stiffness_zero"], label="stiffness at zero deflection")
         ax_k.set(xlabel="time [s]", ylabel="stiffness [Nm/rad]", title=f"{la}) stiffness modulation, {mode} mode")
         ax_t.plot(r.t, r["tau_s"], color=COLOURS["tau_s"], label="output torque tau_s")
@@ -330,7 +330,7 @@ def fig7_modulation(runs: dict):
             ax_k.plot(r.t, r["sdm_stiffness"], color=col, ls="-.", lw=1)
             ax_t.plot(r.t, np.abs(r["tau_s"]), color=col)
         r0 = runs[(m, qs[0])]
-        ax_k.plot(r0.t, r0["ref_stiffness"], "--", color=COLOURS["ref"], lw=1, label="reference (local stiffness)")
+        ax_k.plot(r0.t, r0["ref_stiffness"], "--", color=COLOURS["ref"], lw=1, zorder=3, label="reference (local stiffness)")
         ax_k.set(
             xlabel="time [s]", ylabel="stiffness [Nm/rad]", title=f"{letter}) {100 * m:.0f} % stiffness modulation: stiffness"
         )
@@ -360,7 +360,7 @@ def run_overview(run):
     ax = axes[0, 0]
     torque_mode = run.spec.get("mode") == "torque"
     if not torque_mode:
-        ax.plot(run.t, run["ref"], "--", color=COLOURS["ref"], lw=1, label="motor-1 reference")
+        ax.plot(run.t, run["ref"], "--", color=COLOURS["ref"], lw=1, zorder=3, label="motor-1 reference")
     for name, colour, what in (
         (pick("q_g", "meas_q_g"), "C0", "gear angle"),
         (pick("q_l", "meas_q_l"), "C1", "link angle"),
@@ -382,7 +382,7 @@ def run_overview(run):
     ax.set(xlabel="time [s]", ylabel="current [A]", title="c) motor currents")
     ax = axes[1, 1]
     if "ref_stiffness" in ch and run.spec.get("motor2_mode", "stiffness") != "roller":
-        ax.plot(run.t, run["ref_stiffness"], "--", color=COLOURS["ref"], lw=1, label="stiffness reference")
+        ax.plot(run.t, run["ref_stiffness"], "--", color=COLOURS["ref"], lw=1, zorder=3, label="stiffness reference")
     if "stiffness_zero" in ch:
         ax.plot(run.t, run["stiffness_zero"], color=COLOURS["stiffness_zero"], label="stiffness at zero deflection")
     ax.set(xlabel="time [s]", ylabel="stiffness [Nm/rad]", title="d) stiffness")
