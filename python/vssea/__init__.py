@@ -6,7 +6,7 @@ SI units and radians throughout.
 
 from __future__ import annotations
 
-from . import analysis, device, elastica, experiments, mass, protocol, results
+from . import analysis, design, device, elastica, experiments, mass, protocol, results, sweep
 from ._core import ActuatorConfig, ConfigError, ElasticaError, MapError, Pid, VsseaError
 from ._core import __version__ as _core_version
 from .device import CalibrationError, DeviceConfig, DeviceConfigError
@@ -36,6 +36,7 @@ __all__ = [
     "Vsam",
     "VsseaError",
     "analysis",
+    "design",
     "device",
     "elastica",
     "experiments",
@@ -43,5 +44,6 @@ __all__ = [
     "protocol",
     "results",
     "profiles",
+    "sweep",
     "__version__",
 ]
