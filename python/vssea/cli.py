@@ -307,6 +307,46 @@ def _cmd_datasheet(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from . import sweep as S
+
+    study = S.Study.from_file(args.study)
+    client = cluster = None
+    try:
+        if args.scheduler or args.local_cluster:
+            try:
+                from distributed import Client, LocalCluster
+            except ImportError:
+                raise S.StudyError("--scheduler / --local-cluster need Dask: pip install 'vssea[cluster]'") from None
+            if args.local_cluster:
+                cluster = LocalCluster(n_workers=args.local_cluster, threads_per_worker=1, dashboard_address=None)
+                client = Client(cluster)
+            else:
+                client = Client(args.scheduler, timeout=args.connect_timeout)
+        r = S.run_study(study, client=client, workers=args.workers, chunk_size=args.chunk_size, progress=args.progress)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    paths = r.save(args.out, parquet=False if args.no_parquet else None)
+    ex = r.metadata["execution"]
+    where = (
+        f"{ex['threads']} local thread(s)" if ex["engine"] == "local" else f"Dask at {ex['scheduler']} ({ex['threads']} threads)"
+    )
+    print(f"{study.name}: {len(r.table)} points ({r.metadata['failed']} failed) in {ex['elapsed_s']:.2f} s on {where}")
+    if study.pareto:
+        front = r.pareto()
+        print(f"Pareto front: {int(front.sum())} of {int(r.feasible().sum())} feasible points")
+        if not args.no_plot:
+            png = os.path.join(args.out, f"{study.name}_pareto.png")
+            r.plot_pareto(png)
+            paths.append(png)
+    for p in paths:
+        print(f"- wrote {p}")
+    return 0
+
+
 def _spring_arg(text: str):
     """``--spring``: map, sdm, sdm_eq11 or linear:K (Nm/rad)."""
     if text in ("map", "sdm", "sdm_eq11"):
@@ -646,6 +686,22 @@ def _parser() -> argparse.ArgumentParser:
     ds.add_argument("--out", help="also write DIR/datasheet.md, datasheet.json, the families and tables as CSV and the figures")
     ds.add_argument("--no-plots", action="store_true", help="with --out: no PNG figures")
     ds.set_defaults(func=_cmd_datasheet)
+
+    sw = sub.add_parser(
+        "sweep",
+        help="run a sweep or design study from a TOML / YAML study file (docs/sweeps.md): table, metadata, Pareto figure",
+    )
+    sw.add_argument("study", help="study file (.toml, .yaml, .yml; or a saved sweep's .json to run its study again)")
+    sw.add_argument("--out", default="vssea-out/sweeps", help="output folder (default: vssea-out/sweeps)")
+    sw.add_argument("--workers", type=int, help="local threads (default: every core)")
+    sw.add_argument("--chunk-size", type=int, help="points per chunk / Dask task (default: about 4 chunks per thread, <= 64)")
+    sw.add_argument("--scheduler", help="run on a Dask cluster: the scheduler's address (tcp://host:8786)")
+    sw.add_argument("--local-cluster", type=int, metavar="N", help="run on a Dask LocalCluster of N worker processes")
+    sw.add_argument("--connect-timeout", type=float, default=10.0, help="seconds to wait for the scheduler (default: 10)")
+    sw.add_argument("--progress", action="store_true", help="a progress bar")
+    sw.add_argument("--no-plot", action="store_true", help="no Pareto figure")
+    sw.add_argument("--no-parquet", action="store_true", help="no Parquet copy of the table (written when pyarrow is installed)")
+    sw.set_defaults(func=_cmd_sweep)
 
     em = sub.add_parser(
         "emulate",
