@@ -437,7 +437,7 @@ fn setup_errors_name_the_problem() {
     let sc = busy_scenario(&cfg, 0.01);
     let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
     let mut out = vec![0.0; 5];
-    let mut ctl = sim::ScenarioController::new(&cfg, &sc).unwrap();
+    let mut ctl = sim::ScenarioController::new(&cfg, None, &sc).unwrap();
     let e = vssea_core::realtime::manager::run_into(
         &mut ctl,
         &mut hw,

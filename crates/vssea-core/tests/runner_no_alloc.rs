@@ -48,7 +48,7 @@ fn the_runner_allocates_nothing() {
         let mut rows = 0usize;
         let virtual_time = clock.is_virtual();
         let (summary, allocations) = watched(|| {
-            let mut ctl = ScenarioController::new(&cfg, &sc).unwrap();
+            let mut ctl = ScenarioController::new(&cfg, None, &sc).unwrap();
             run_into(
                 &mut ctl,
                 &mut hw,

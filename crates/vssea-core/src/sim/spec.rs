@@ -29,7 +29,7 @@ use crate::config::ActuatorConfig;
 use crate::control::profile::Profile;
 use crate::control::{Derivative, Mode, Motor2Mode, PidConfig, PidGains};
 use crate::fault::{Faults, SetupError};
-use crate::plant::dynamics::{CurrentLimit, SpringModel, Wall, WallSide};
+use crate::plant::dynamics::{CurrentLimit, MotorModel, SpringModel, Wall, WallSide};
 use crate::sim::{Initial, Scenario};
 use core::fmt;
 use serde::de::{self, Deserializer, Visitor};
@@ -106,6 +106,13 @@ pub struct ScenarioSpec {
     /// negatively), Nm. Default 0.
     #[serde(default)]
     pub load: Option<ProfileSpec>,
+    /// Eq. 1's disturbance `tau_m1^dis` on motor 1, Nm at the motor shaft (enters as
+    /// `-tau_m1^dis`). Default 0.
+    #[serde(default)]
+    pub motor1_disturbance: Option<ProfileSpec>,
+    /// Eq. 1's disturbance `tau_m2^dis` on motor 2, Nm (enters as `-tau_m2^dis`). Default 0.
+    #[serde(default)]
+    pub motor2_disturbance: Option<ProfileSpec>,
     /// Force-control environment (default none).
     #[serde(default)]
     pub wall: Option<WallSpec>,
@@ -150,6 +157,8 @@ pub enum Motor2ModeSpec {
     Stiffness,
     /// The reference is the roller position `x_r`, m.
     Roller,
+    /// The reference is the local stiffness at the measured deflection, Nm/rad.
+    StiffnessAtDeflection,
 }
 
 /// Derivative source of a PID ([`Derivative`]).
@@ -412,14 +421,34 @@ pub enum CurrentLimitSpec {
     PeakThenContinuous,
 }
 
+/// Driver and motor model ([`MotorModel`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MotorModelSpec {
+    /// An ideal current source.
+    CurrentSource,
+    /// The motor as an electrical machine behind its driver (the default).
+    Electrical,
+}
+
 /// Plant model options ([`PlantOptions`](crate::plant::dynamics::PlantOptions)); omitted fields keep
 /// their defaults.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSpec {
-    /// Regularisation speed of every Coulomb term, rad/s (default 1e-2).
+    /// Regularisation speed of the Coulomb-like terms on the motor shafts, rad/s at the motor
+    /// (default 1).
     #[serde(default, deserialize_with = "opt_num")]
     pub friction_speed: Option<f64>,
+    /// Regularisation speed of the link's and the relative friction, rad/s (default 0.1).
+    #[serde(default, deserialize_with = "opt_num")]
+    pub link_friction_speed: Option<f64>,
+    /// Width of the transmitted torque's smoothed magnitude in the gear's loss, Nm (default 1).
+    #[serde(default, deserialize_with = "opt_num")]
+    pub gear_load_smoothing: Option<f64>,
+    /// Driver and motor model (default `"electrical"`).
+    #[serde(default)]
+    pub motor_model: Option<MotorModelSpec>,
     /// Deflection hard-stop stiffness, Nm/rad (default 2e4).
     #[serde(default, deserialize_with = "opt_num")]
     pub deflection_stop_stiffness: Option<f64>,
@@ -461,6 +490,7 @@ impl From<Motor2ModeSpec> for Motor2Mode {
             Motor2ModeSpec::Off => Motor2Mode::Off,
             Motor2ModeSpec::Stiffness => Motor2Mode::Stiffness,
             Motor2ModeSpec::Roller => Motor2Mode::Roller,
+            Motor2ModeSpec::StiffnessAtDeflection => Motor2Mode::StiffnessAtDeflection,
         }
     }
 }
@@ -505,6 +535,15 @@ impl From<SpringSpec> for SpringModel {
             SpringSpec::Sdm => SpringModel::SmallDeflection,
             SpringSpec::SdmEq11 => SpringModel::SmallDeflectionEq11,
             SpringSpec::Linear(stiffness) => SpringModel::Linear { stiffness },
+        }
+    }
+}
+
+impl From<MotorModelSpec> for MotorModel {
+    fn from(m: MotorModelSpec) -> MotorModel {
+        match m {
+            MotorModelSpec::CurrentSource => MotorModel::CurrentSource,
+            MotorModelSpec::Electrical => MotorModel::Electrical,
         }
     }
 }
@@ -575,7 +614,13 @@ impl ScenarioSpec {
             let inner = e.into_inner();
             let full = std::format!("{inner}");
             let suffix = std::format!(" at line {} column {}", inner.line(), inner.column());
-            let message = full.strip_suffix(&suffix).unwrap_or(&full).into();
+            let message: std::string::String = full.strip_suffix(&suffix).unwrap_or(&full).into();
+            // serde_json's word for "not a string or an object where an enum was expected".
+            let message = if message == "expected value" {
+                "expected a name in quotes (a string: one of the names this field takes)".into()
+            } else {
+                message
+            };
             SpecError { path, message }
         })
     }
@@ -624,6 +669,12 @@ impl ScenarioSpec {
         if let Some(p) = &self.load {
             sc.load = p.profile();
         }
+        if let Some(p) = &self.motor1_disturbance {
+            sc.motor1_disturbance = p.profile();
+        }
+        if let Some(p) = &self.motor2_disturbance {
+            sc.motor2_disturbance = p.profile();
+        }
         sc.wall = self.wall.map(Wall::from);
         if let Some(i) = self.initial {
             sc.initial = Initial {
@@ -645,6 +696,11 @@ impl ScenarioSpec {
         if let Some(p) = self.plant {
             let o = &mut sc.plant;
             o.friction_speed = p.friction_speed.unwrap_or(o.friction_speed);
+            o.link_friction_speed = p.link_friction_speed.unwrap_or(o.link_friction_speed);
+            o.gear_load_smoothing = p.gear_load_smoothing.unwrap_or(o.gear_load_smoothing);
+            if let Some(m) = p.motor_model {
+                o.motor_model = m.into();
+            }
             o.deflection_stop_stiffness = p
                 .deflection_stop_stiffness
                 .unwrap_or(o.deflection_stop_stiffness);
@@ -753,6 +809,13 @@ mod tests {
     }
 
     #[test]
+    fn a_number_where_a_name_belongs_is_named() {
+        let e = parse(r#"{"mode": 3, "duration": 1}"#).unwrap_err();
+        assert_eq!(e.path, "mode");
+        assert!(e.message.starts_with("expected a name in quotes"), "{e}");
+    }
+
+    #[test]
     fn minimal_spec_is_scenario_new() {
         let cfg = ActuatorConfig::paper_prototype();
         let spec = parse(r#"{"mode": "deflection", "duration": 2}"#).unwrap();
@@ -777,7 +840,10 @@ mod tests {
             "initial": {"link": 0.2, "roller": 0.05},
             "spring": {"linear": 300},
             "sensors": {"velocity_cutoff": "inf", "seed": 18446744073709551615},
-            "plant": {"current_limit": "none", "friction_speed": 0.02, "speed_limit": true}
+            "motor1_disturbance": {"kind": "step", "time": 0.1, "after": 0.01},
+            "motor2_disturbance": {"kind": "constant", "value": -0.002},
+            "plant": {"current_limit": "none", "friction_speed": 0.02, "speed_limit": true,
+                      "link_friction_speed": 0.3, "motor_model": "current_source"}
         }"#;
         let spec = parse(text).unwrap();
         assert!(!spec.needs_map());
@@ -842,6 +908,17 @@ mod tests {
         assert_eq!(sc.plant.spring, SpringModel::Linear { stiffness: 300.0 });
         assert_eq!(sc.plant.current_limit, CurrentLimit::None);
         assert_eq!(sc.plant.friction_speed, 0.02);
+        assert_eq!(sc.plant.link_friction_speed, 0.3);
+        assert_eq!(sc.plant.motor_model, MotorModel::CurrentSource);
+        assert_eq!(
+            sc.motor1_disturbance,
+            Profile::Step {
+                time: 0.1,
+                before: 0.0,
+                after: 0.01
+            }
+        );
+        assert_eq!(sc.motor2_disturbance, Profile::Constant(-0.002));
         assert!(sc.plant.speed_limit);
         assert_eq!(sc.plant.thermal_time_constant, 170.0);
         assert_eq!(sc.sensors.velocity_cutoff, f64::INFINITY);

@@ -340,7 +340,7 @@ pub(crate) fn run_device<'py>(
         realtime_priority,
     )?;
     let cal = calibration_arg(&cfg, calibration)?;
-    let mut ctl = ScenarioController::new(&cfg, &sc)?;
+    let mut ctl = ScenarioController::new(&cfg, core_map.map(|m| m.view()), &sc)?;
     let decoder = SensorDecoder::new(&cfg, &cal, sc.sensors.velocity_cutoff, sc.dt)?;
     let mut which = select(py, backend, decoder, sc.dt, link_clock, || {
         if parsed.needs_map() && core_map.is_none() {
