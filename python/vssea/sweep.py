@@ -251,7 +251,7 @@ def _evaluate_chunk(task: Mapping) -> list[dict]:
     by_config: dict[str, list] = {}
     for index, point in task["points"]:
         changes, gains, scen = _split(point)
-        row = {"point": index, "config_changes": json.dumps(changes, sort_keys=True)}
+        row = {"point": index, "config_changes": json.dumps(changes, sort_keys=True, default=_json_default)}
         try:
             cfg = base.replace(changes) if changes else base
         except VsseaError as e:
@@ -264,15 +264,15 @@ def _evaluate_chunk(task: Mapping) -> list[dict]:
                 rows.append({**row, "error": _error(e)})
             continue
         by_config.setdefault(cfg.to_toml_string(), []).append((row, cfg, gains, scen))
+    if kind == "experiment" and by_config:
+        e = st["experiment"]
+        exp, mode, variant = E.resolve(e["name"], e["mode"], e["variant"])
     for items in by_config.values():
         sim = _simulator(items[0][1])
         prepared, runs = [], []
         for row, _cfg, gains, scen in items:
             try:
                 if kind == "experiment":
-                    exp, mode, variant = E.resolve(
-                        st["experiment"]["name"], st["experiment"]["mode"], st["experiment"]["variant"]
-                    )
                     params = exp.params(mode, variant, **scen)
                     kw = E.run_kwargs(sim, exp, params, mode, variant)
                     label = {"experiment": exp.name, "mode": mode, "variant": variant}
@@ -290,7 +290,7 @@ def _evaluate_chunk(task: Mapping) -> list[dict]:
             runs.append(kw)
         for (row, params, label), result in zip(prepared, _simulate(sim, runs), strict=True):
             if isinstance(result, BaseException):
-                rows.append({**row, "params": json.dumps(params, default=_json_default), "error": _error(result)})
+                rows.append({**row, "params": json.dumps(params, sort_keys=True, default=_json_default), "error": _error(result)})
                 continue
             run = Run.from_sim(result, sim.config, params=params, **label)
             out = {
@@ -332,11 +332,15 @@ def _cores() -> int:
 
 
 def _commit() -> dict:
-    """The git commit of the source tree vssea runs from, if it runs from a checkout."""
+    """The git commit of the source tree vssea runs from, if it runs from a checkout (this file
+    tracked by git: an installed copy inside some repository's venv is not that repository)."""
     here = os.path.dirname(os.path.abspath(__file__))
     try:
+        tracked = subprocess.run(
+            ["git", "-C", here, "ls-files", "--error-unmatch", os.path.basename(__file__)], capture_output=True, timeout=5
+        )
         head = subprocess.run(["git", "-C", here, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
-        if head.returncode != 0:
+        if tracked.returncode != 0 or head.returncode != 0:
             return {"commit": None}
         dirty = subprocess.run(
             ["git", "-C", here, "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, timeout=5
