@@ -322,3 +322,29 @@ def test_pareto_front_is_exactly_the_non_dominated_rows(values, senses):
     # Every feasible row off the front is dominated by a row on it.
     for i in np.flatnonzero(ok & ~front):
         assert any(_dominated_by(values[i], values[j], signs) for j in np.flatnonzero(front))
+
+
+def test_pareto_figure_marks_the_front_and_the_paper_prototype():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pareto = {"objectives": {"peak_safe_torque": "max", "mass": "min"}, "constraints": ["stress_margin >= 1"]}
+    r = vssea.sweep(grid={"leaf.thickness": [1.2e-3, 1.5e-3, 1.8e-3], "leaf.count": [6, 10]}, pareto=pareto, workers=1)
+    fig = r.plot_pareto()
+    try:
+        (ax,) = fig.axes[:1]
+        series = {c.get_label(): np.asarray(c.get_offsets()) for c in ax.collections}
+        # The reference is the unchanged base configuration: the paper's prototype (Sec. V range).
+        assert r.reference["stiffness_max"] == pytest.approx(984.6, abs=0.1)
+        np.testing.assert_array_equal(series["paper prototype"], [[r.reference["peak_safe_torque"], r.reference["mass"]]])
+        front = r.pareto()
+        label = f"Pareto front ({int(front.sum())})"
+        t = r.table
+        np.testing.assert_array_equal(series[label], np.column_stack([t["peak_safe_torque"][front], t["mass"][front]]))
+        # Every point is drawn once: infeasible, feasible off the front, or on it.
+        assert sum(len(v) for k, v in series.items() if k != "paper prototype") == len(t)
+        assert front.any() and not (front & ~r.feasible()).any()
+    finally:
+        plt.close(fig)
