@@ -14,8 +14,12 @@ median of each way, per-round ratios to the one-thread run of the same round (th
 shared, so only ratios within a round mean much), and the CPU seconds each way used (this
 process's for the local ways, the workers' for the cluster): CPU / wall is the number of cores
 the way actually got, which tells a study that cannot scale from a machine whose other work
-left it no second core (the 1-minute load average is printed with each round). ``--study FILE`` benchmarks another study
-(e.g. ``examples/fig10_gains.toml``: simulations, the GIL released for the whole run).
+left it no second core (the 1-minute load average is printed with each round). First, for a
+design study, the share of a point's time spent inside the core's calls (which release the GIL)
+is measured on one thread: it bounds what threads can give, and processes are not bound by it.
+
+``--study FILE`` benchmarks another study (e.g. ``examples/fig10_gains.toml``: simulations, the
+GIL released for the whole run).
 
 Run: ``python benches/bench_sweep.py [--rounds 3] [--study FILE] [--points N] [--json OUT]`` (needs
 ``pip install '.[cluster]'``).
@@ -50,6 +54,57 @@ def _worker_cpu(client) -> float:
     return sum(client.run(time.process_time).values())
 
 
+class _TimedCalls:
+    """Wraps a ``vssea._core.Vsam``: every method call's CPU time (this thread's, so preemption by
+    the machine's other work does not count) is added to ``total[0]``."""
+
+    def __init__(self, raw, total: list[float]):
+        self._raw, self._total = raw, total
+
+    def __getattr__(self, name):
+        f = getattr(self._raw, name)
+        if not callable(f):
+            return f
+
+        def timed_call(*a, **k):
+            t = time.thread_time()
+            try:
+                return f(*a, **k)
+            finally:
+                self._total[0] += time.thread_time() - t
+
+        return timed_call
+
+
+def core_share(study, n: int = 60) -> float:
+    """The fraction of a design point's time (one thread) spent inside the core's ``Vsam`` calls,
+    which release the GIL; the rest (scipy's bounded search, numpy, the mass model) holds it, so
+    two threads can give at most ``1 / (1 - f + f / 2)`` one thread's speed. Measured on the
+    first ``n`` points of the study, the calls timed one by one in this thread's CPU time (the
+    timing's own cost counts as Python, so ``f`` is a lower bound)."""
+    from vssea import mechanics
+    from vssea.design import design_metrics
+
+    configs = [study.config.replace(p) for p in study.points()[:n]]
+    design_metrics(configs[0])  # first-call tables out of the timing
+    total = [0.0]
+    init = mechanics.Vsam.__init__
+
+    def timed_init(self, *a, **k):
+        init(self, *a, **k)
+        self._raw = _TimedCalls(self._raw, total)
+
+    mechanics.Vsam.__init__ = timed_init
+    try:
+        t = time.thread_time()
+        for c in configs:
+            design_metrics(c)
+        cpu = time.thread_time() - t
+    finally:
+        mechanics.Vsam.__init__ = init
+    return total[0] / cpu
+
+
 def main() -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rounds", type=int, default=3)
@@ -67,6 +122,13 @@ def main() -> dict:
     cores = S._cores()
     n = len(study.points())
     print(f"{study.name}: {n} points; {cores} cores; vssea {vssea.__version__}, Python {platform.python_version()}")
+    shares = [core_share(study) for _ in range(3)] if study.kind == "design" else []
+    if shares:
+        f = max(shares)
+        print(
+            f"in the core's calls (GIL released): {min(shares):.2f}-{f:.2f} of a design point's time on one thread; "
+            f"bound for 2 threads: {1 / (1 - f + f / 2):.2f}x"
+        )
     t_start, cluster = timed(lambda: LocalCluster(n_workers=cores, threads_per_worker=1, processes=True, dashboard_address=None))
     client = Client(cluster)
     try:
@@ -123,6 +185,7 @@ def main() -> dict:
         "cpu_ms_per_point": {k: 1e3 * statistics.median(v) / n for k, v in cpu.items()},
         "load_1min": loads,
         "rounds": times,
+        "core_call_share": shares,
         "machine": {"platform": platform.platform(), "python": platform.python_version(), "load": os.getloadavg()},
     }
     print(
