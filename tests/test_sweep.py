@@ -348,3 +348,32 @@ def test_pareto_figure_marks_the_front_and_the_paper_prototype():
         assert front.any() and not (front & ~r.feasible()).any()
     finally:
         plt.close(fig)
+
+
+def test_a_map_is_built_once_per_configuration_in_a_process(monkeypatch):
+    """Six map-spring runs over two configurations on two threads, one point per chunk: threads
+    that need the same configuration's map wait for its one build."""
+    import types
+    from collections import OrderedDict
+
+    builds = []
+    real = S._core.TorqueMap
+
+    class Counting:
+        @staticmethod
+        def build(config, *args):
+            builds.append(config.to_toml_string())
+            return real.build(config, *args)
+
+    monkeypatch.setattr(S, "_core", types.SimpleNamespace(TorqueMap=Counting, __file__=S._core.__file__))
+    monkeypatch.setattr(S, "_MAPS", OrderedDict())
+    grid = {"vsam.relative_damping": [1.0, 1.5], "gains.kp": [4000.0, 5000.0, 6000.0]}
+    kw = dict(**FIG10, fixed={"duration": 0.5, "load_time": 0.3}, grid=grid, metrics={"q": {"kind": "final", "channel": "q_l"}})
+    r = vssea.sweep(**kw, workers=2, chunk_size=1)
+    assert r.table["ok"].all() and r.metadata["execution"]["chunks"] == 6
+    # Two configurations; the reference (the prototype, relative damping 1.5) reuses the second's map.
+    assert len(builds) == 2 and len(set(builds)) == 2
+    assert vssea.ActuatorConfig.paper_prototype().to_toml_string() in builds
+    # A second sweep of the same configurations in this process builds nothing.
+    vssea.sweep(**kw, workers=2)
+    assert len(builds) == 2
