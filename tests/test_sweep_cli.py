@@ -199,3 +199,14 @@ def test_bad_study_on_the_command_line_is_one_line_exit_2(tmp_path):
     (tmp_path / "s.txt").write_text("")
     r = run("sweep", str(tmp_path / "s.txt"))
     assert r.returncode == 2 and "expected .toml, .yaml, .yml or .json" in r.stderr
+
+
+def test_an_unreachable_scheduler_is_one_line_exit_2_and_writes_nothing(tmp_path):
+    study = tmp_path / "tiny.toml"
+    study.write_text(TINY)
+    out = tmp_path / "out"
+    # Port 1 on the loopback: nothing listens there, so the client gives up after its timeout.
+    r = run("sweep", str(study), "--out", str(out), "--scheduler", "tcp://127.0.0.1:1", "--connect-timeout", "1")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "tcp://127.0.0.1:1" in r.stderr.strip().splitlines()[-1]
+    assert not out.exists()
