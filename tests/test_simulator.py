@@ -268,11 +268,23 @@ def test_python_side_errors_are_scenario_errors(sdm):
 
 
 def test_map_must_match_the_configuration(config, torque_map):
-    other = config.replace({"link.inertia": 0.05})
-    with pytest.raises(vssea.MapError, match="different actuator configuration"):
+    other = config.replace({"leaf.thickness": 0.0014})
+    with pytest.raises(vssea.MapError, match="different actuator configuration: its spring differs"):
         vssea.Simulator(other, map=torque_map).run("off", 0.1)
     # A spring model without the map never looks at it.
     vssea.Simulator(other, map=torque_map, spring="sdm").run("off", 0.1)
+
+
+def test_a_map_serves_every_configuration_with_its_spring(config, torque_map):
+    """Inertias, friction, damping and efficiencies do not enter the map: a configuration that
+    differs only in them runs on the same map, bit for bit as on a map built from itself."""
+    other = config.replace({"link.inertia": 0.05, "vsam.relative_damping": 2.5, "ball_screw.efficiency": 0.9})
+    kw = dict(reference=0.3, stiffness=200.0, load=vssea.profiles.step(0.3, 3.0))
+    shared = vssea.Simulator(other, map=torque_map).run("link_position", 0.6, **kw)
+    own = vssea.Simulator(other, map=vssea.TorqueMap.build(other)).run("link_position", 0.6, **kw)
+    np.testing.assert_array_equal(shared.data.view(np.uint64), own.data.view(np.uint64))
+    base = vssea.Simulator(config, map=torque_map).run("link_position", 0.6, **kw)
+    assert not np.array_equal(base["q_l"], shared["q_l"])  # the changed fields did act
 
 
 _values = st.one_of(

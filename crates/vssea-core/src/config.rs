@@ -475,6 +475,20 @@ impl ActuatorConfig {
         Ok(true)
     }
 
+    /// Whether both configurations have the same spring: the fields a torque map is built from
+    /// are equal (the leaves with their profile, the lever radius, the deflection stop that sets
+    /// the map's range, the roller travel and the screw lead that turns `x_r` into motor-2
+    /// torque). A map of one then *is* the map of the other, bit for bit: inertias, friction,
+    /// damping, efficiencies, motors and encoders do not enter it. What lets a fit of those
+    /// parameters, or a sweep over them, share one map.
+    pub fn same_spring(&self, other: &ActuatorConfig) -> bool {
+        self.leaf == other.leaf
+            && self.vsam.lever_radius == other.vsam.lever_radius
+            && self.vsam.deflection_limit == other.vsam.deflection_limit
+            && self.rollers == other.rollers
+            && self.ball_screw.lead == other.ball_screw.lead
+    }
+
     /// Second moment of area of one leaf about its bending axis, `w t^3 / 12`, m^4.
     pub fn leaf_second_moment(&self) -> f64 {
         let t = self.leaf.thickness;

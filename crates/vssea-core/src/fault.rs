@@ -76,7 +76,8 @@ impl fmt::Display for SetupError {
             SetupError::MapConfigMismatch => {
                 write!(
                     f,
-                    "the torque map was built from a different actuator configuration"
+                    "the torque map was built from a different actuator configuration: its spring \
+                     differs (leaves, lever radius, deflection limit, roller travel or screw lead)"
                 )
             }
             SetupError::UniformLeafOnly { spring } => write!(

@@ -14,8 +14,9 @@ use vssea_core::sim::{run_into, CHANNELS};
 
 pub(crate) use crate::errors::ScenarioError;
 
-/// Run the scenario `spec` (JSON) on `config`; `map` (a `TorqueMap` built from `config`) is
-/// needed for the map spring model. Returns `(recording, summary)`: the recording is a
+/// Run the scenario `spec` (JSON) on `config`; `map` (a `TorqueMap` built from `config`, or
+/// from a configuration with the same spring: `ActuatorConfig::same_spring`) is needed for the
+/// map spring model. Returns `(recording, summary)`: the recording is a
 /// `(len(CHANNELS), ticks)` float64 array (row `c` is channel `CHANNELS[c]`), the summary a
 /// dict with `ticks`, `faults` (bit set), `fault_names` and `final_state` (rad, rad/s).
 #[pyfunction]
@@ -29,7 +30,8 @@ fn run_scenario<'py>(
     let parsed = ScenarioSpec::from_json(spec)?;
     let cfg = config.0;
     let core_map = map.as_deref().map(|m| &m.0);
-    if core_map.is_some_and(|m| *m.config() != cfg) {
+    // A map serves every configuration with its spring (a fit of friction or inertias shares one).
+    if core_map.is_some_and(|m| !m.config().same_spring(&cfg)) {
         return Err(SetupError::MapConfigMismatch.into());
     }
     let sc = parsed.scenario(&cfg)?;

@@ -221,6 +221,11 @@ pub enum Mode {
     Off,
     /// Open loop: the reference is `tau_m` itself (Nm at the gear output).
     Torque,
+    /// Open loop: the reference is motor 1's current set-point itself (A), sent to the driver
+    /// unchanged (the driver's limits still apply). What a replay of a recorded run and an
+    /// identification experiment command: no torque constant stands between the record and
+    /// the driver.
+    Current,
     /// Eq. 12: the gear angle `q_g` (reference in rad).
     GearPosition,
     /// Eq. 13: the link angle `q_l` (reference in rad).
@@ -250,6 +255,9 @@ pub enum Motor2Mode {
     /// model's inverse, Eq. 9: `x_r = cbrt(3 n E I r^2 cos(q/2) / k)`. Clamped like the
     /// stiffness.
     StiffnessAtDeflection,
+    /// Open loop: the reference is motor 2's current set-point itself (A), as [`Mode::Current`]
+    /// for motor 1. The rollers go where the current, the leaves and the screw take them.
+    Current,
 }
 
 /// Everything a controller is set up from.
@@ -300,9 +308,9 @@ impl ControllerConfig {
 /// References of one tick: value and rate.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct References {
-    /// Motor-1 reference: rad (position, deflection) or Nm (torque mode).
+    /// Motor-1 reference: rad (position, deflection), Nm (torque mode) or A (current mode).
     pub motor1: Sample,
-    /// Motor-2 reference: Nm/rad (stiffness) or m (roller position).
+    /// Motor-2 reference: Nm/rad (stiffness), m (roller position) or A (current mode).
     pub motor2: Sample,
 }
 
@@ -345,6 +353,10 @@ pub struct ActuatorController<'a> {
     dt: f64,
     inv_nkt1: f64,
     inv_kt2: f64,
+    /// `N kt1`, Nm/A at the gear output: the `tau_m` a current-mode set-point stands for.
+    nkt1: f64,
+    /// `kt2`, Nm/A.
+    kt2: f64,
     inv_eta: f64,
     k_coef: f64,
     /// The inverse of the zero-deflection stiffness for a non-uniform leaf profile (uniform
@@ -378,6 +390,8 @@ impl<'a> ActuatorController<'a> {
             dt,
             inv_nkt1: 1.0 / (c.gear.ratio * c.motor1.torque_constant),
             inv_kt2: 1.0 / c.motor2.torque_constant,
+            nkt1: c.gear.ratio * c.motor1.torque_constant,
+            kt2: c.motor2.torque_constant,
             inv_eta: 1.0 / c.eta(),
             k_coef: 3.0 * c.leaf.count as f64 * c.leaf_rigidity() * r * r,
             k_inverse: if c.leaf.profile.is_uniform() {
@@ -549,7 +563,7 @@ impl<'a> ActuatorController<'a> {
     #[inline(always)]
     fn loop_signals(mode: Mode, s: &Sensors, r: &References) -> Option<(Sample, f64, f64)> {
         match mode {
-            Mode::Off | Mode::Torque => None,
+            Mode::Off | Mode::Torque | Mode::Current => None,
             Mode::GearPosition => Some((r.motor1, s.q_g, s.w_g)),
             Mode::LinkPosition => Some((r.motor1, s.q_l, s.w_l)),
             // Negative feedback on the wind-up q_g - q_l (see the module docs).
@@ -571,6 +585,10 @@ impl<'a> ActuatorController<'a> {
             roller_ref: f64::NAN,
             ..ControlReport::default()
         };
+        // In the current modes the set-point is the reference itself (not a torque divided by
+        // kt and multiplied back): a replay sends the recorded bits.
+        let mut i_m1 = None;
+        let mut i_m2 = None;
         let tau_m = match Self::loop_signals(self.cfg.mode, s, r) {
             Some((rr, y, yd)) => {
                 let t = self.pid1.update(rr, y, yd, self.dt);
@@ -584,10 +602,18 @@ impl<'a> ActuatorController<'a> {
                 t.output
             }
             None if self.cfg.mode == Mode::Torque => r.motor1.value,
+            None if self.cfg.mode == Mode::Current => {
+                i_m1 = Some(r.motor1.value);
+                r.motor1.value * self.nkt1
+            }
             None => 0.0,
         };
         let x_ref = match self.cfg.motor2_mode {
             Motor2Mode::Off => None,
+            Motor2Mode::Current => {
+                i_m2 = Some(r.motor2.value);
+                None
+            }
             Motor2Mode::Stiffness => Some(self.roller_cached(r.motor2)),
             Motor2Mode::Roller => Some(self.clamp_roller(r.motor2)),
             Motor2Mode::StiffnessAtDeflection => {
@@ -602,6 +628,7 @@ impl<'a> ActuatorController<'a> {
             }
         };
         let tau_m2 = match x_ref {
+            None if i_m2.is_some() => r.motor2.value * self.kt2,
             None => 0.0,
             Some(x) => {
                 rep.roller_ref = x.value;
@@ -619,8 +646,8 @@ impl<'a> ActuatorController<'a> {
         rep.tau_m2 = tau_m2;
         (
             Commands {
-                i_m1: tau_m * self.inv_nkt1,
-                i_m2: tau_m2 * self.inv_kt2,
+                i_m1: i_m1.unwrap_or(tau_m * self.inv_nkt1),
+                i_m2: i_m2.unwrap_or(tau_m2 * self.inv_kt2),
             },
             rep,
         )
@@ -769,6 +796,46 @@ mod tests {
         let (cmd, _) = ctl.update(&Sensors::default(), &r);
         assert!((cmd.i_m1 - 10.0 / (cfg.gear.ratio * cfg.motor1.torque_constant)).abs() < 1e-15);
         assert_eq!(cmd.i_m2, 0.0);
+    }
+
+    #[test]
+    fn current_modes_send_the_reference_unchanged() {
+        let cfg = ActuatorConfig::paper_prototype();
+        let mut c = ControllerConfig::paper(&cfg, Mode::Current);
+        c.motor2_mode = Motor2Mode::Current;
+        let mut ctl = ActuatorController::new(&cfg, &c, 1e-3).unwrap();
+        // Values whose product with kt and its inverse would not round-trip to the same bits.
+        let (i1, i2) = (0.1 + 0.2, -1.0 / 3.0);
+        let r = References {
+            motor1: Sample {
+                value: i1,
+                rate: 0.0,
+            },
+            motor2: Sample {
+                value: i2,
+                rate: 0.0,
+            },
+        };
+        let s = Sensors {
+            q_g: 0.3,
+            q_m2: 50.0,
+            ..Sensors::default()
+        };
+        let (cmd, rep) = ctl.update(&s, &r);
+        assert_eq!(
+            (cmd.i_m1.to_bits(), cmd.i_m2.to_bits()),
+            (i1.to_bits(), i2.to_bits())
+        );
+        // The torques reported are what the set-points stand for: N kt1 i1 at the gear output, kt2 i2.
+        let nkt1 = cfg.gear.ratio * cfg.motor1.torque_constant;
+        assert!((rep.tau_m - nkt1 * i1).abs() < 1e-15 * nkt1);
+        assert!((rep.tau_m2 - cfg.motor2.torque_constant * i2).abs() < 1e-18);
+        // No loop ran: no PID terms, no roller target, no saturation flag.
+        assert_eq!(
+            (rep.motor1, rep.motor2),
+            (PidTerms::default(), PidTerms::default())
+        );
+        assert!(rep.roller_ref.is_nan() && rep.faults == Faults::NONE && rep.error == 0.0);
     }
 
     #[test]

@@ -55,9 +55,9 @@ pub struct Scenario<'a> {
     pub sensors: SensorOptions,
     /// Controller modes and gains.
     pub controller: ControllerConfig,
-    /// Motor-1 reference: rad (position, deflection) or Nm (torque mode).
+    /// Motor-1 reference: rad (position, deflection), Nm (torque mode) or A (current mode).
     pub reference: Profile<'a>,
-    /// Motor-2 reference: stiffness schedule (Nm/rad) or roller position (m).
+    /// Motor-2 reference: stiffness schedule (Nm/rad), roller position (m) or current (A).
     pub stiffness: Profile<'a>,
     /// External load torque `tau_l` on the link (Eq. 1), Nm.
     pub load: Profile<'a>,
@@ -147,9 +147,9 @@ channels! {
     EstLinkSpeed = "est_w_l", "rad/s", "Estimated link speed.";
     EstMotor2Speed = "est_w_m2", "rad/s", "Estimated motor-2 speed.";
     EstDeflectionRate = "est_deflection_rate", "rad/s", "Estimated deflection rate.";
-    Reference = "ref", "rad|Nm", "Motor-1 reference (rad; Nm in torque mode; a deflection in the paper's sign).";
+    Reference = "ref", "rad|Nm|A", "Motor-1 reference (rad; Nm in torque mode, A in current mode; a deflection in the paper's sign).";
     ReferenceRate = "ref_rate", "rad/s|Nm/s", "Rate of the motor-1 reference.";
-    Motor2Reference = "ref_stiffness", "Nm/rad|m", "Motor-2 reference (stiffness, or roller position in roller mode).";
+    Motor2Reference = "ref_stiffness", "Nm/rad|m|A", "Motor-2 reference (stiffness; roller position in roller mode, current in current mode).";
     RollerReference = "ref_x_r", "m", "Roller position reference (NaN when motor 2 is off).";
     Error = "error", "rad", "Motor-1 loop error `ref - measured` (paper's sign).";
     TauM = "tau_m", "Nm", "Motor-1 command referred to the gear output, after saturation.";
@@ -281,7 +281,7 @@ pub(crate) fn setup<'a>(
     // springs soften), so that range is the bound both stiffness modes are checked against.
     let (lo, hi) = sc.stiffness.range(ticks as u64, sc.dt);
     let reach = match sc.controller.motor2_mode {
-        Motor2Mode::Off => None,
+        Motor2Mode::Off | Motor2Mode::Current => None,
         Motor2Mode::Stiffness | Motor2Mode::StiffnessAtDeflection => Some(ctl.stiffness_reach()),
         Motor2Mode::Roller => Some(ctl.roller_reach()),
     };
@@ -298,7 +298,7 @@ pub(crate) fn setup<'a>(
             config.rollers.max,
         )?,
         None => match sc.controller.motor2_mode {
-            Motor2Mode::Off => config.rollers.max,
+            Motor2Mode::Off | Motor2Mode::Current => config.rollers.max,
             Motor2Mode::Stiffness => ctl.roller_for_stiffness(sc.stiffness.at(0, sc.dt)).value,
             Motor2Mode::StiffnessAtDeflection => {
                 let q0 = sc.initial.link - sc.initial.gear;
@@ -531,7 +531,8 @@ impl Recording {
     }
 }
 
-/// Run `scenario` and return the recording. `map` must have been built from `config`.
+/// Run `scenario` and return the recording. `map` must have been built from `config`, or from
+/// a configuration with the same spring ([`ActuatorConfig::same_spring`]).
 #[cfg(feature = "alloc")]
 pub fn run(
     config: &ActuatorConfig,
@@ -539,7 +540,7 @@ pub fn run(
     scenario: &Scenario<'_>,
 ) -> Result<Recording, SetupError> {
     if let Some(m) = map {
-        if m.config() != config {
+        if !m.config().same_spring(config) {
             return Err(SetupError::MapConfigMismatch);
         }
     }

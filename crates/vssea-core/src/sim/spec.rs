@@ -94,12 +94,13 @@ pub struct ScenarioSpec {
     /// Motor-2 PID derivative source (default `"on_error"`).
     #[serde(default)]
     pub motor2_derivative: Option<DerivativeSpec>,
-    /// Motor-1 reference: rad (positions, deflection in the paper's sign) or Nm at the gear
-    /// output (torque mode). Default 0.
+    /// Motor-1 reference: rad (positions, deflection in the paper's sign), Nm at the gear
+    /// output (torque mode) or A (current mode). Default 0.
     #[serde(default)]
     pub reference: Option<ProfileSpec>,
-    /// Motor-2 reference: zero-deflection stiffness, Nm/rad (`"stiffness"` mode), or roller
-    /// position `x_r`, m (`"roller"` mode). Default: the stiffest setting.
+    /// Motor-2 reference: zero-deflection stiffness, Nm/rad (`"stiffness"` mode), roller
+    /// position `x_r`, m (`"roller"` mode), or current, A (`"current"` mode). Default: the
+    /// stiffest setting.
     #[serde(default)]
     pub stiffness: Option<ProfileSpec>,
     /// External load torque `tau_l` on the link (Eq. 1; a positive load deflects the link
@@ -139,6 +140,8 @@ pub enum ModeSpec {
     Off,
     /// Open loop: the reference is `tau_m`, Nm at the gear output.
     Torque,
+    /// Open loop: the reference is motor 1's current set-point, A.
+    Current,
     /// Eq. 12, gear angle (rad).
     GearPosition,
     /// Eq. 13, link angle (rad).
@@ -159,6 +162,8 @@ pub enum Motor2ModeSpec {
     Roller,
     /// The reference is the local stiffness at the measured deflection, Nm/rad.
     StiffnessAtDeflection,
+    /// Open loop: the reference is motor 2's current set-point, A.
+    Current,
 }
 
 /// Derivative source of a PID ([`Derivative`]).
@@ -477,6 +482,7 @@ impl From<ModeSpec> for Mode {
         match m {
             ModeSpec::Off => Mode::Off,
             ModeSpec::Torque => Mode::Torque,
+            ModeSpec::Current => Mode::Current,
             ModeSpec::GearPosition => Mode::GearPosition,
             ModeSpec::LinkPosition => Mode::LinkPosition,
             ModeSpec::Deflection => Mode::Deflection,
@@ -491,6 +497,7 @@ impl From<Motor2ModeSpec> for Motor2Mode {
             Motor2ModeSpec::Stiffness => Motor2Mode::Stiffness,
             Motor2ModeSpec::Roller => Motor2Mode::Roller,
             Motor2ModeSpec::StiffnessAtDeflection => Motor2Mode::StiffnessAtDeflection,
+            Motor2ModeSpec::Current => Motor2Mode::Current,
         }
     }
 }
@@ -659,6 +666,10 @@ impl ScenarioSpec {
         }
         if let Some(p) = &self.stiffness {
             sc.stiffness = p.profile();
+        } else if self.motor2_mode == Some(Motor2ModeSpec::Current) {
+            // The default motor-2 reference is a stiffness; as a current it would be hundreds
+            // of amperes. A current-mode motor 2 without a reference carries none.
+            sc.stiffness = Profile::Constant(0.0);
         }
         if let Some(p) = &self.load {
             sc.load = p.profile();
