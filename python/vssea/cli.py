@@ -294,6 +294,41 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_identify(args: argparse.Namespace) -> int:
+    """``vssea identify RUN... --params ... --out DIR`` (or ``--experiment``: record the built-in
+    identification experiment first, in simulation or with ``--device`` on a device)."""
+    from . import identify as I
+    from .results import Run
+    from .simulation import Simulator
+
+    if bool(args.runs) == bool(args.experiment):
+        raise VsseaError("identify: give the recorded runs to fit, or --experiment to record the built-in experiment first")
+    cfg = _config(args.config) if args.config else None
+    os.makedirs(args.out, exist_ok=True)
+    if args.experiment:
+        cfg = cfg or ActuatorConfig.paper_prototype()
+        if args.device or args.device_config:
+            target = _device(args, cfg, raise_on_fault=True, log_dir=os.path.join(args.out, "runs"))
+        else:
+            target = Simulator(cfg)
+        opts = {"duration": args.duration, "stiffness": args.stiffness}
+        if args.noise and not (args.device or args.device_config):
+            opts["sensors"] = {"angle_noise": args.noise, "seed": args.seed}
+        runs = I.experiment(target, cfg, **opts)
+        for r in runs:
+            data, side = r.save(os.path.join(args.out, "runs", r.experiment), compress=True)
+            print(f"- recorded {r.label}: {side}")
+    else:
+        runs = [Run.load(p) for p in args.runs]
+    params = args.params if args.params else I.DEFAULT_PARAMS
+    fit = I.identify(runs, params, config=cfg, workers=args.workers, initial=args.initial)
+    paths = fit.save(args.out, figure=not args.no_figure)
+    print(fit.summary())
+    for k, v in paths.items():
+        print(f"- {k}: {v}")
+    return 0
+
+
 def _cmd_datasheet(args: argparse.Namespace) -> int:
     from . import datasheet as D
     from .simulation import Simulator
@@ -640,6 +675,52 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
     rp.add_argument("--quiet", action="store_true", help="no progress bar")
     rp.set_defaults(func=_cmd_reproduce)
+
+    from .identify import DEFAULT_PARAMS
+
+    idp = sub.add_parser(
+        "identify",
+        help="fit inertias, friction, damping, efficiencies and encoder offsets to recorded runs; write the updated "
+        "configuration TOML, the fit report (JSON) and its figure",
+        description="Replays the runs' recorded current set-points through the simulator and fits the chosen parameters "
+        "to the encoder readings by least squares (docs/identification.md). Writes OUT/identified.toml, "
+        "OUT/identified.json and OUT/identified.png.",
+    )
+    idp.add_argument("runs", nargs="*", metavar="RUN", help="recorded runs (the .json sidecar or its base path)")
+    idp.add_argument(
+        "--params",
+        help="comma-separated dotted configuration fields and offset.q_g / offset.q_l / offset.q_m2 (default: "
+        "the built-in experiment's identifiable set: " + ", ".join(DEFAULT_PARAMS) + ")",
+    )
+    idp.add_argument("--out", default="vssea-out/identify", help="output folder (default: vssea-out/identify)")
+    idp.add_argument("--config", help="the start configuration TOML (default: the first run's configuration)")
+    idp.add_argument(
+        "--experiment",
+        action="store_true",
+        help="record the built-in identification experiment first (multisine currents on each motor; in simulation, or "
+        "on --device), save its runs under OUT/runs/ and fit them",
+    )
+    idp.add_argument("--duration", type=float, default=6.0, help="with --experiment: seconds per motor (default 6)")
+    idp.add_argument(
+        "--stiffness",
+        type=float,
+        default=50.0,
+        help="with --experiment: the stiffness motor 1 is excited at, Nm/rad (default 50)",
+    )
+    idp.add_argument("--noise", type=float, default=0.0, help="with --experiment in simulation: encoder noise, counts rms")
+    idp.add_argument("--seed", type=int, default=0, help="with --noise: the noise's seed")
+    idp.add_argument(
+        "--initial",
+        choices=("spec", "measured"),
+        default="spec",
+        help="the replay's start: the run's spec (default) or its first readings",
+    )
+    idp.add_argument("--workers", type=int, default=1, help="threads for the replays (default 1: serial)")
+    idp.add_argument("--no-figure", action="store_true", help="no PNG figure")
+    idp.add_argument("--device", metavar="ADDR", help="with --experiment: record on a device (HOST:PORT, or 'sim')")
+    idp.add_argument("--device-config", metavar="FILE", help="with --experiment: device configuration TOML")
+    _link_args(idp)
+    idp.set_defaults(func=_cmd_identify)
 
     ds = sub.add_parser("datasheet", help="the VSA datasheet (Grioli et al.) and the paper's Table I row, computed")
     ds.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
