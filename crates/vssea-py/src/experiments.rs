@@ -164,7 +164,7 @@ fn experiment_spec<'py>(
     let refs: Vec<(&str, Value)> = given.iter().map(|(k, v)| (k.as_str(), *v)).collect();
     let p = e.params(m, v, &refs)?;
     let core_map = map.as_deref().map(|m| &m.0);
-    if core_map.is_some_and(|m| *m.config() != config.0) {
+    if core_map.is_some_and(|m| !m.config().same_spring(&config.0)) {
         return Err(SetupError::MapConfigMismatch.into());
     }
     Ok(e.spec_json(&p, &config.0, core_map)?.to_string())
@@ -179,7 +179,7 @@ fn deflection_for_torque(
     stiffness: f64,
     torque: f64,
 ) -> R<f64> {
-    if *map.0.config() != config.0 {
+    if !map.0.config().same_spring(&config.0) {
         return Err(SetupError::MapConfigMismatch.into());
     }
     Ok(ex::deflection_for_torque(

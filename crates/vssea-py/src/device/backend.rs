@@ -317,7 +317,10 @@ impl SimulatedActuator {
         let parsed: ScenarioSpec =
             serde_json::from_str(spec).map_err(|e| super::json_err("scenario", e))?;
         let cfg = config.0;
-        if map.as_ref().is_some_and(|m| *m.0.config() != cfg) {
+        if map
+            .as_ref()
+            .is_some_and(|m| !m.0.config().same_spring(&cfg))
+        {
             return Err(SetupError::MapConfigMismatch.into());
         }
         if parsed.needs_map() && map.is_none() {

@@ -190,7 +190,7 @@ impl EmulatorHandle {
         })?;
         let cfg = config.0;
         let map = map.map(|m| m.0.clone());
-        if map.as_ref().is_some_and(|m| *m.config() != cfg) {
+        if map.as_ref().is_some_and(|m| !m.config().same_spring(&cfg)) {
             return Err(vssea_core::fault::SetupError::MapConfigMismatch.into());
         }
         if parsed.needs_map() && map.is_none() {

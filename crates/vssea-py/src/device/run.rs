@@ -326,7 +326,7 @@ pub(crate) fn run_device<'py>(
         serde_json::from_str(spec).map_err(|e| super::json_err("scenario", e))?;
     let cfg = config.0;
     let core_map = map.as_deref().map(|m| &m.0);
-    if core_map.is_some_and(|m| *m.config() != cfg) {
+    if core_map.is_some_and(|m| !m.config().same_spring(&cfg)) {
         return Err(SetupError::MapConfigMismatch.into());
     }
     let sc = parsed.scenario(&cfg)?;
@@ -485,7 +485,7 @@ pub(crate) fn calibrate_device<'py>(
         None => None,
     };
     let core_map = map.as_deref().map(|m| &m.0);
-    if core_map.is_some_and(|m| *m.config() != cfg) {
+    if core_map.is_some_and(|m| !m.config().same_spring(&cfg)) {
         return Err(SetupError::MapConfigMismatch.into());
     }
     let sc = parsed.as_ref().map(|p| p.scenario(&cfg)).transpose()?;
