@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import vssea
-from vssea import identify as I
+from vssea import identification as I
 
 BASE = vssea.ActuatorConfig.paper_prototype()
 
@@ -68,7 +68,7 @@ def test_the_experiment_stays_within_the_limits(runs, truth):
 def test_motor2_and_its_screw_recovered_within_one_percent(runs, truth):
     # Motor 2's encoder only: the gear and the link stand still in this run (their readings are a
     # constant less the noise's flicker across one count edge, which no parameter changes).
-    fit = I.identify(runs[1], MOTOR2, config=BASE, channels=("meas_q_m2",))
+    fit = vssea.identify(runs[1], params=MOTOR2, config=BASE, channels=("meas_q_m2",))
     for p in MOTOR2:
         assert fit.identifiable[p], (p, fit.reasons[p])
         assert abs(fit.values[p] / truth[p] - 1) < 0.01, (p, fit.values[p], truth[p])
@@ -181,3 +181,71 @@ def test_multisine_ends_at_rest():
     # The ramp: the second half carries more than the first.
     u = I.multisine(3.0, dt, (0.5, 40.0), 1.0, start=0.1, ramp=0.25)
     assert np.sqrt(np.mean(u[1500:] ** 2)) > 1.5 * np.sqrt(np.mean(u[100:1500] ** 2))
+
+
+def test_report_reruns_the_claims_with_an_identified_config(tmp_path):
+    """The report's section for an identified configuration: the same claims, judged with it. At a
+    relative damping of 3 Nm s/rad the soft link loop settles (at the prototype's 1.5 it keeps a
+    limit cycle, as in Fig. 10b), so that verdict changes, and the section says so."""
+    from vssea import report as R
+
+    sim = vssea.Simulator()
+    runs, side = R.run_all(sim)
+    claims = R.evaluate_claims(runs, side)
+    ident = BASE.replace({"vsam.relative_damping": 3.0, "link.inertia": 0.027})
+    res = R.identified_claims(ident, sim)
+    assert [c.id for c in res["claims"]] == [c.id for c in claims]
+    before = {c.id: c.holds for c in claims}
+    after = {c.id: c.holds for c in res["claims"]}
+    assert before["fig10-soft-vibrates"] and not after["fig10-soft-vibrates"]
+    blocks = R.identified_blocks(ident, BASE, claims, runs, res, str(tmp_path))
+    text = blocks[1][1]
+    assert "fig10-soft-vibrates" in text
+    values = blocks[2][1]
+    assert [r[0] for r in values.rows] == ["vsam.relative_damping", "link.inertia"]
+    assert values.rows[1][4] == "-10.0 %"
+    assert (tmp_path / "identified_fig10.png").stat().st_size > 10_000
+
+
+@pytest.fixture(scope="module")
+def emulator_runs(tmp_path_factory):
+    """The built-in experiment on `vssea emulate` (a second process, the perturbed configuration as
+    its plant, the stepped link clock: virtual time), recorded by the host with the prototype's
+    configuration. Each run is preceded by a settling run (not fitted): a device starts where it
+    stands, so its replays start at the first readings."""
+    from test_emulator import EmulatorProcess
+
+    from vssea import device as D
+
+    bench = tmp_path_factory.mktemp("emu") / "bench.toml"
+    bench.write_text(BASE.replace(TRUE).to_toml_string())
+    with EmulatorProcess("--spring", "sdm", "--clock", "stepped", "--config", str(bench)) as emu:
+        dev = D.connect(emu.address, clock="stepped")
+        runs = I.experiment(dev, BASE, duration=2.0, spring="sdm")
+        emu.stop()
+    assert [r.source for r in runs] == [f"device:udp:{emu.address}"] * 2
+    return runs
+
+
+def test_an_emulator_run_identifies_motor1_the_same(emulator_runs):
+    fit = I.identify(emulator_runs[0], MOTOR1, config=BASE, channels=("meas_q_g", "meas_q_l"), initial="measured")
+    print(fit.summary())
+    for p in MOTOR1[:3]:
+        assert abs(fit.values[p] / TRUE[p] - 1) < 0.01, (p, fit.values[p], TRUE[p])
+    for p in ("motor1.inertia", "motor1.coulomb"):
+        assert fit.identifiable[p], (p, fit.reasons[p])
+    for p in MOTOR1:
+        if fit.identifiable[p]:
+            assert abs(fit.values[p] / TRUE[p] - 1) < 0.01, (p, fit.values[p], TRUE[p])
+    assert fit.s2 < 0.15  # quantization alone: the emulator adds no noise
+
+
+def test_an_emulator_run_identifies_motor2_the_same(emulator_runs):
+    fit = I.identify(emulator_runs[1], MOTOR2, config=BASE, channels=("meas_q_m2",), initial="measured")
+    print(fit.summary())
+    for p in MOTOR2:
+        assert fit.identifiable[p], (p, fit.reasons[p])
+        assert abs(fit.values[p] / TRUE[p] - 1) < 0.01, (p, fit.values[p], TRUE[p])
+    # Not asserted: the rms residual, 0.67 counts against 0.29 for the quantization alone (0.42 on the
+    # same experiment in simulation): something on the device path moves motor 2 by a few counts
+    # that the replay does not (docs/identification.md, "Not done").

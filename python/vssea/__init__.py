@@ -6,10 +6,11 @@ SI units and radians throughout.
 
 from __future__ import annotations
 
-from . import analysis, device, elastica, experiments, mass, protocol, results
+from . import analysis, device, elastica, experiments, identification, mass, protocol, results
 from ._core import ActuatorConfig, ConfigError, ElasticaError, MapError, Pid, VsseaError
 from ._core import __version__ as _core_version
 from .device import CalibrationError, DeviceConfig, DeviceConfigError
+from .identification import Identification, IdentificationError, identify
 from .mechanics import TorqueMap, Vsam
 from .results import ResultFileError, Run
 from .simulation import CHANNELS, EXPERIMENTS, ScenarioError, SimResult, Simulator, profiles
@@ -25,6 +26,8 @@ __all__ = [
     "DeviceConfig",
     "DeviceConfigError",
     "ElasticaError",
+    "Identification",
+    "IdentificationError",
     "MapError",
     "Pid",
     "ResultFileError",
@@ -39,6 +42,8 @@ __all__ = [
     "device",
     "elastica",
     "experiments",
+    "identification",
+    "identify",
     "mass",
     "protocol",
     "results",

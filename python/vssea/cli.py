@@ -283,7 +283,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .simulation import Simulator
 
     cfg = _config(args.config)
-    res = report.reproduce(args.out, progress=not args.quiet, simulator=Simulator(cfg))
+    identified = _config(args.identified) if args.identified else None
+    res = report.reproduce(args.out, progress=not args.quiet, simulator=Simulator(cfg), identified=identified)
     # The torque map and its summary (the report already holds Figs. 5c, 7, 8).
     _write_map(cfg, args.out, plots=False)
     held = sum(c.holds for c in res["claims"])
@@ -297,7 +298,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_identify(args: argparse.Namespace) -> int:
     """``vssea identify RUN... --params ... --out DIR`` (or ``--experiment``: record the built-in
     identification experiment first, in simulation or with ``--device`` on a device)."""
-    from . import identify as I
+    from . import identification as I
     from .results import Run
     from .simulation import Simulator
 
@@ -674,9 +675,14 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", default="vssea-out", help="output folder (default: vssea-out)")
     rp.add_argument("--config", help="actuator configuration TOML (default: paper prototype)")
     rp.add_argument("--quiet", action="store_true", help="no progress bar")
+    rp.add_argument(
+        "--identified",
+        metavar="TOML",
+        help="a configuration fitted by `vssea identify`: Section IV's claims re-run with it beside the defaults",
+    )
     rp.set_defaults(func=_cmd_reproduce)
 
-    from .identify import DEFAULT_PARAMS
+    from .identification import DEFAULT_PARAMS
 
     idp = sub.add_parser(
         "identify",

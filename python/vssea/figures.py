@@ -305,3 +305,19 @@ def fig7_modulation(runs: dict):
         ax_t.set(xlabel="time [s]", ylabel="output torque |tau_s| [Nm]", title=f"{'bc'[j]}) output torque")
         ax_t.legend(fontsize=7)
     return fig
+
+
+def identified_fig10(default_runs, identified_runs, labels=("prototype defaults", "identified")):
+    """Fig. 10 with two configurations: the link angle of the stiff (a) and the soft (b) link-PID
+    runs, the prototype's defaults beside an identified configuration (the relative damping decides
+    whether the soft loop settles)."""
+    fig, axes = _grid(1, 2, "Fig. 10 re-run: link position control (Eq. 13) under load, two configurations", (12, 4.2))
+    for j, mode in enumerate(("stiff", "soft")):
+        ax = axes[0, j]
+        for runs, label, style in ((default_runs, labels[0], "-"), (identified_runs, labels[1], "--")):
+            r = runs["fig10"][(mode, None)]
+            ax.plot(r.t, r["q_l"], style, lw=1.0, label=f"q_l, {label}")
+        ax.axhline(np.pi / 2, color="k", lw=0.6, ls=":")
+        ax.set(xlabel="time [s]", ylabel="link angle [rad]", title=f"{'ab'[j]}) {mode} mode")
+        ax.legend(loc="lower right", fontsize=8)
+    return fig

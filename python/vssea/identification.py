@@ -59,6 +59,7 @@ __all__ = [
     "multisine",
     "replay",
     "replay_spec",
+    "settle_spec",
 ]
 
 
@@ -231,7 +232,9 @@ def _initial(run, cfg: ActuatorConfig, spec: Mapping, initial) -> dict:
             if not v.size:
                 raise IdentificationError(f"run {run.label!r}: channel {ch!r} has no reading to start from")
             first[ch] = float(v[0]) + 0.5 * res[ch]
-        return {"gear": first["meas_q_g"], "link": first["meas_q_l"], "roller": cfg.eta * first["meas_q_m2"]}
+        # Half a count past a roller stop is still at the stop.
+        roller = min(max(cfg.eta * first["meas_q_m2"], cfg["rollers.min"]), cfg["rollers.max"])
+        return {"gear": first["meas_q_g"], "link": first["meas_q_l"], "roller": roller}
     if initial != "spec":
         raise IdentificationError(f"initial = {initial!r}: expected 'spec', 'measured' or a dict of gear, link, roller")
     init = dict(spec.get("initial") or {})
@@ -1008,8 +1011,29 @@ def experiment(target=None, config: ActuatorConfig | None = None, **kwargs) -> l
     backend = target if target is not None else model
     out = []
     for name, spec in specs.items():
+        if on_device:
+            # A device starts where the previous run left it, possibly still moving: bring it to
+            # rest where the run's replay starts (its fit then starts at the first readings).
+            backend.run_spec(settle_spec(spec))
         res = backend.run_spec(spec)
         out.append(Run.from_sim(res, cfg, experiment=name, params={"replay": _EXPERIMENT_REPLAY[name]}))
+    return out
+
+
+def settle_spec(spec: Mapping, duration: float = 3.0) -> dict:
+    """The run that brings a device to rest at ``spec``'s start before it runs ``spec``: motor 1's
+    gear PID (Eq. 12, the paper's gains) at the start's gear angle, motor 2's roller loop at the
+    start's roller position, for ``duration`` s. Not fitted (the device's state before it is
+    unknown); the fit replays the run after it from its first readings (``initial="measured"``)."""
+    init = dict(spec.get("initial") or {})
+    out = {k: spec[k] for k in ("dt", "spring") if k in spec}
+    out.update(
+        duration=duration,
+        mode="gear_position",
+        reference={"kind": "constant", "value": float(init.get("gear", 0.0))},
+        motor2_mode="roller",
+        stiffness={"kind": "constant", "value": float(init["roller"])},
+    )
     return out
 
 

@@ -805,6 +805,80 @@ def _sensitivity_blocks(rows: list[dict], chosen: float, figure: str | None) -> 
     return blocks
 
 
+def identified_claims(identified, simulator: Simulator | None = None, progress: Callable[[str], None] | None = None) -> dict:
+    """Section IV's claims re-run on ``identified`` (a configuration fitted by :func:`vssea.identify`):
+    ``{"claims", "runs", "side"}``, the same runs and verdicts as the report's own. The torque map of
+    ``simulator`` is shared when the spring is the same (a fit changes the dynamics, not the spring:
+    ``ActuatorConfig::same_spring``)."""
+    from .identification import _SPRING_FIELDS
+
+    base = simulator.config if simulator is not None else None
+    same = (
+        base is not None
+        and all(identified[n] == base[n] for n, *_ in identified.fields() if n.startswith(_SPRING_FIELDS))
+        and identified.leaf_profile == base.leaf_profile
+    )
+    sim = Simulator(identified, map=simulator.map if same else None)
+    runs, side = run_all(sim, progress)
+    return {"claims": evaluate_claims(runs, side), "runs": runs, "side": side}
+
+
+def identified_blocks(identified, base_config, claims: list[Claim], default_runs: dict, result: dict, out: str) -> list:
+    """The report's section for an identified configuration: the fitted values beside the defaults,
+    the claims side by side (a changed verdict in bold) and Fig. 10 re-run with both."""
+    import matplotlib.pyplot as plt
+
+    from .figures import identified_fig10
+
+    changed = [
+        (n, u, base_config[n], identified[n])
+        for n, u, *_ in identified.fields()
+        if isinstance(identified[n], float) and identified[n] != base_config[n]
+    ]
+    values = Table(
+        "The identified configuration: the fields that differ from the prototype's",
+        ["field", "unit", "prototype", "identified", "change"],
+        [[n, u, f"{a:.6g}", f"{b:.6g}", f"{(b / a - 1) * 100:+.1f} %" if a else "from 0"] for n, u, a, b in changed],
+    )
+    by_id = {c.id: c for c in result["claims"]}
+    rows, bold = [], set()
+    for c in claims:
+        d = by_id.get(c.id)
+        if d is None:
+            continue
+        if d.holds != c.holds:
+            bold |= {(len(rows), 3), (len(rows), 5)}
+        rows.append([c.id, c.figure, c.ours, "yes" if c.holds else "no", d.ours, "yes" if d.holds else "no"])
+    table = Table(
+        "Claims of Section IV: prototype defaults and the identified configuration",
+        ["claim", "figure", "ours: defaults", "holds", "ours: identified", "holds"],
+        rows,
+        emphasis=bold,
+    )
+    flips = [r[0] for i, r in enumerate(rows) if (i, 3) in bold]
+    path = os.path.join(out, "identified_fig10.png")
+    fig = identified_fig10(default_runs, result["runs"])
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    held = sum(r[5] == "yes" for r in rows)
+    return [
+        ("h2", "Section IV with the identified configuration"),
+        (
+            "p",
+            f"The same runs and verdicts with the configuration fitted to a bench's runs (`vssea identify`, "
+            f"docs/identification.md): {held} of {len(rows)} claims hold with it"
+            + (f"; the verdict changes for {', '.join(flips)} (in bold)." if flips else "; no verdict changes."),
+        ),
+        ("table", values),
+        ("table", table),
+        (
+            "figure",
+            path,
+            "Fig. 10 re-run: the link angle under the paper's loads, the prototype's defaults and the identified configuration.",
+        ),
+    ]
+
+
 def _claims_table(claims: list[Claim]) -> Table:
     rows = [[c.id, c.figure, c.paper, c.ours, "yes" if c.holds else "no", c.note] for c in claims]
     bold = {(i, 4) for i, c in enumerate(claims) if not c.holds}
@@ -1007,6 +1081,7 @@ def reproduce(
     progress: bool = True,
     simulator: Simulator | None = None,
     sensitivity=SENSITIVITY_DAMPING,
+    identified=None,
 ) -> dict:
     """Run everything and write it into ``out``: the runs (``runs/*.csv.gz`` + ``.json``), Figs. 9-15
     (``figN.png``), the mechanism figures (Figs. 5c, 7, 8), Fig. 7b, c as stiffness-control runs
@@ -1014,9 +1089,12 @@ def reproduce(
     the datasheet (:func:`vssea.datasheet.write`), the relative-damping sensitivity
     (``sensitivity_relative_damping.csv`` / ``.png``; ``sensitivity``: the values, Nm s/rad, ``()`` to
     skip) and the report as ``report.md`` and ``report.html`` (self-contained: figures embedded as PNG,
-    each linked to its file).
+    each linked to its file). ``identified``: a configuration fitted to a bench's runs
+    (:func:`vssea.identify`); the report then re-runs Section IV's claims with it beside the defaults
+    (:func:`identified_claims`, ``identified_fig10.png``; about the cost of the experiment runs again).
 
-    Returns ``{"claims", "report", "html", "figures", "runs", "datasheet", "sensitivity"}``.
+    Returns ``{"claims", "report", "html", "figures", "runs", "datasheet", "sensitivity"}`` (and
+    ``"identified_claims"`` with ``identified``).
     """
     import matplotlib.pyplot as plt
 
@@ -1121,6 +1199,10 @@ def reproduce(
         ("h2", "The motors: speed-torque lines"),
         ("figure", motors_fig, _FIGURE_CAPTIONS["motors_speed_torque.png"]),
     ]
+    ident = None
+    if identified is not None:
+        ident = identified_claims(identified, sim)
+        blocks += identified_blocks(identified, cfg, claims, runs, ident, out)
     if sens:
         blocks += _sensitivity_blocks(sens, cfg["vsam.relative_damping"], sens_fig)
     blocks += [("h2", "Figures: the mechanism (Section III)")]
@@ -1136,6 +1218,8 @@ def reproduce(
     with open(page, "w") as f:
         f.write(_html(blocks, "vssea: reproduction of Sariyildiz et al."))
     figures = mechanism + [fig7_fig, motors_fig] + experiments + [reach_fig] + sheet_figs + ([sens_fig] if sens_fig else [])
+    if ident is not None:
+        figures.append(os.path.join(out, "identified_fig10.png"))
     return {
         "claims": claims,
         "report": report,
@@ -1144,6 +1228,7 @@ def reproduce(
         "runs": saved,
         "datasheet": sheet_files,
         "sensitivity": sens,
+        **({"identified_claims": ident["claims"]} if ident is not None else {}),
     }
 
 
