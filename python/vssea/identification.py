@@ -413,13 +413,18 @@ class Identification:
     """s, the fit's own wall time (this machine, this load)."""
     status: int
     message: str
+    floors: dict[str, float] = field(default_factory=dict)
+    """Per parameter, the smallest value its relative uncertainty is taken against (its unit): a
+    small but felt value (1 % of the continuous torque for a Coulomb friction, an offset's count)."""
     traces: list[dict] = field(default_factory=list, repr=False)
     """Per run: ``label``, ``t`` and per channel ``measured``, ``start``, ``fitted`` (rad) and
     ``residual`` (counts), for the figure."""
 
     def rel_std(self, name: str) -> float:
-        """Standard uncertainty relative to the value (to the scale, for a value near 0)."""
-        v = abs(self.values[name])
+        """Standard uncertainty relative to the value, or to the parameter's felt scale where the
+        value is smaller (:attr:`floors`: a friction fitted to about zero is determined, not
+        infinitely uncertain)."""
+        v = max(abs(self.values[name]), self.floors.get(name, 0.0))
         return self.std[name] / v if v > 0 else math.inf
 
     def summary(self) -> str:
@@ -779,10 +784,10 @@ def identify(
         if Sn[k] < 1e-3 * Sn[0]:
             combos.append({params[i]: float(Vnt[k, i]) for i in range(p) if abs(Vnt[k, i]) > 0.1})
     values = {q: float(th[i]) for i, q in enumerate(params)}
+    floors = {q: float(_zero_scale(q, base)) for q in params}
     ident, reasons = {}, {}
     for i, q in enumerate(params):
-        v = abs(values[q]) if values[q] != 0 else scale[i]
-        rel = std[i] / v
+        rel = std[i] / max(abs(values[q]), floors[q])
         partners = sorted({k for c in combos if q in c for k in c} - {q})
         if not norms[i] > 1e-12 * norms.max():
             ident[q], reasons[q] = False, "no effect on the readings of these runs"
@@ -852,6 +857,7 @@ def identify(
         wall_time=time.perf_counter() - t0,
         status=int(sol.status),
         message=str(sol.message),
+        floors=floors,
         traces=traces,
     )
 
