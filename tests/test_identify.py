@@ -249,3 +249,25 @@ def test_an_emulator_run_identifies_motor2_the_same(emulator_runs):
     # Not asserted: the rms residual, 0.67 counts against 0.29 for the quantization alone (0.42 on the
     # same experiment in simulation): something on the device path moves motor 2 by a few counts
     # that the replay does not (docs/identification.md, "Not done").
+
+
+def test_cli_identify_experiment_records_and_fits(tmp_path):
+    """`vssea identify --experiment`: the built-in experiment in simulation (with encoder noise), its
+    runs saved, the fit of the default parameters written. On the prototype itself the fit finds
+    the prototype."""
+    out = tmp_path / "exp"
+    r = subprocess.run(
+        [sys.executable, "-m", "vssea.cli", "identify", "--experiment", "--duration", "1.5", "--noise", "0.3", "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    for name in ("identify_motor1", "identify_motor2"):
+        assert vssea.Run.load(out / "runs" / f"{name}.json").experiment == name
+    cfg = vssea.ActuatorConfig.from_toml(out / "identified.toml")
+    rep = json.loads((out / "identified.json").read_text())
+    assert [p["name"] for p in rep["params"]] == list(I.DEFAULT_PARAMS)
+    for p in rep["params"]:
+        if p["identifiable"] and BASE[p["name"]] != 0:
+            assert abs(cfg[p["name"]] / BASE[p["name"]] - 1) < 0.01, p
+    assert (out / "identified.png").stat().st_size > 10_000
