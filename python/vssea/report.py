@@ -866,7 +866,8 @@ def identified_blocks(identified, base_config, claims: list[Claim], default_runs
         (
             "p",
             f"The same runs and verdicts with the configuration fitted to a bench's runs (`vssea identify`, "
-            f"docs/identification.md): {held} of {len(rows)} claims hold with it"
+            f"docs/identification.md): {held} of the {len(rows)} claims judged on the experiment runs hold with it (the motors' "
+            "catalogue comparisons are not re-run)"
             + (f"; the verdict changes for {', '.join(flips)} (in bold)." if flips else "; no verdict changes."),
         ),
         ("table", values),
