@@ -388,3 +388,19 @@ def run_overview(run):
     ax.set(xlabel="time [s]", ylabel="stiffness [Nm/rad]", title="d) stiffness")
     legend(fig, ncols=4)
     return fig
+
+
+def identified_fig10(default_runs, identified_runs, labels=("prototype defaults", "identified")):
+    """Fig. 10 with two configurations: the link angle of the stiff (a) and the soft (b) link-PID
+    runs, the prototype's defaults beside an identified configuration (the relative damping decides
+    whether the soft loop settles)."""
+    fig, axes = grid(1, 2, "Fig. 10 re-run: link position control (Eq. 13) under load, two configurations", (12, 4.2))
+    for j, mode in enumerate(("stiff", "soft")):
+        ax = axes[0, j]
+        for runs, label, style in ((default_runs, labels[0], "-"), (identified_runs, labels[1], "--")):
+            r = runs["fig10"][(mode, None)]
+            ax.plot(r.t, r["q_l"], style, lw=1.0, label=f"q_l, {label}")
+        ax.axhline(np.pi / 2, color="k", lw=0.6, ls=":", label="reference pi/2")
+        ax.set(xlabel="time [s]", ylabel="link angle [rad]", title=f"{'ab'[j]}) {mode} mode")
+    legend(fig)
+    return fig
