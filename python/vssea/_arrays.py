@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+from typing import TypeAlias
+
 import numpy as np
+from numpy.typing import NDArray
+
+#: The arrays results come back as.
+FloatArray: TypeAlias = NDArray[np.float64]
 
 
 def flat(
@@ -35,7 +41,7 @@ def flat(
     return shape, scalar, [np.ascontiguousarray(a.reshape(-1)) for a in arrays]
 
 
-def shaped(values: np.ndarray, shape: tuple[int, ...], scalar: bool) -> float | np.ndarray:
+def shaped(values: np.ndarray, shape: tuple[int, ...], scalar: bool) -> float | FloatArray:
     """Reshape a 1-D result to the broadcast shape; a Python float for scalar input."""
     if scalar:
         v = values[0]

@@ -27,10 +27,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from . import _core
 from ._core import ActuatorConfig, ScenarioError
 from .simulation import Simulator, _experiment_kwargs
+
+if TYPE_CHECKING:
+    from .results import Run
 
 __all__ = ["EXPERIMENTS", "Experiment", "get", "names", "resolve", "run", "run_kwargs"]
 
@@ -158,8 +162,8 @@ def run(
     *,
     simulator: Simulator | None = None,
     config: ActuatorConfig | None = None,
-    **overrides,
-):
+    **overrides: Any,
+) -> Run:
     """Run experiment ``name`` in ``mode`` / ``variant`` (defaults: the first of each) with the paper's
     parameters changed by ``overrides``; returns a :class:`vssea.results.Run`.
 

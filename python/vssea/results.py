@@ -26,12 +26,16 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._core import ActuatorConfig, VsseaError
 from ._core import __version__ as _version
 from .simulation import CHANNELS, SimResult
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "ResultFileError", "Run"]
 
@@ -147,6 +151,7 @@ class Run:
 
     @property
     def rows(self) -> int:
+        """Samples per channel."""
         return len(next(iter(self.channels.values()))) if self.channels else 0
 
     @property
@@ -156,6 +161,7 @@ class Run:
 
     @property
     def label(self) -> str:
+        """``experiment/mode/variant`` (the parts that are set), or ``"run"``."""
         return "/".join(x for x in (self.experiment, self.mode, self.variant) if x) or "run"
 
     def window(self, name: str, start: float, end: float = math.inf) -> np.ndarray:
@@ -163,8 +169,9 @@ class Run:
         t = self.t
         return self[name][(t >= start) & (t < end)]
 
-    def to_dataframe(self):
-        """A ``pandas.DataFrame`` of the channels (pandas is optional); units in ``df.attrs["units"]``."""
+    def to_dataframe(self) -> pd.DataFrame:
+        """A ``pandas.DataFrame`` of the channels, one column each in column order (the arrays are
+        copied); units in ``df.attrs["units"]``. pandas is optional: ``ImportError`` without it."""
         import pandas as pd
 
         df = pd.DataFrame(self.channels)
@@ -175,7 +182,7 @@ class Run:
         return f"Run({self.label!r}, rows={self.rows}, channels={len(self.channels)}, faults={self.faults!r})"
 
     # -- files ---------------------------------------------------------------------------------
-    def metadata(self) -> dict:
+    def metadata(self) -> dict[str, Any]:
         """The sidecar's content without the data file's checksum fields."""
         return {
             "format": FORMAT,

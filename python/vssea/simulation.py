@@ -27,12 +27,30 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import _core
 from ._core import ScenarioError
 from .mechanics import TorqueMap
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+    from typing_extensions import Unpack
+
+    from .types import (
+        ExperimentName,
+        GainsArg,
+        Mode,
+        PanelName,
+        ProfileArg,
+        RunArgs,
+        ScenarioOptions,
+        SensorOptions,
+        SpringModel,
+        Wall,
+    )
 
 __all__ = [
     "CHANNELS",
@@ -120,7 +138,7 @@ class profiles:
         }
 
     @staticmethod
-    def samples(values) -> dict:
+    def samples(values: ArrayLike) -> dict:
         """One value per control tick (value ``k`` at ``t = k dt``), the last held after the end."""
         a = np.asarray(values, dtype=np.float64)
         if a.ndim != 1:
@@ -268,7 +286,12 @@ class Simulator:
     or ``{"linear": k}`` (Nm/rad, no axial force).
     """
 
-    def __init__(self, config: _core.ActuatorConfig | None = None, map=None, spring="map") -> None:
+    def __init__(
+        self,
+        config: _core.ActuatorConfig | None = None,
+        map: TorqueMap | _core.TorqueMap | None = None,
+        spring: SpringModel = "map",
+    ) -> None:
         self.config = config if config is not None else _core.ActuatorConfig.paper_prototype()
         self._map = _raw_map(map)
         self.spring = spring
@@ -282,20 +305,20 @@ class Simulator:
 
     def spec(
         self,
-        mode: str,
+        mode: Mode,
         duration: float,
         *,
-        reference=None,
-        stiffness=None,
-        load=None,
-        motor1_disturbance=None,
-        motor2_disturbance=None,
-        wall: Mapping | None = None,
-        gains=None,
+        reference: ProfileArg | None = None,
+        stiffness: ProfileArg | None = None,
+        load: ProfileArg | None = None,
+        motor1_disturbance: ProfileArg | None = None,
+        motor2_disturbance: ProfileArg | None = None,
+        wall: Wall | None = None,
+        gains: GainsArg | None = None,
         seed: int | None = None,
-        spring=None,
-        sensors: Mapping | None = None,
-        **options,
+        spring: SpringModel | None = None,
+        sensors: SensorOptions | None = None,
+        **options: Unpack[ScenarioOptions],
     ) -> dict:
         """The scenario spec :meth:`run` would run, as plain data (see :meth:`run`)."""
         if sensors is not None and not isinstance(sensors, Mapping):
@@ -324,20 +347,20 @@ class Simulator:
 
     def run(
         self,
-        mode: str,
+        mode: Mode,
         duration: float,
         *,
-        reference=None,
-        stiffness=None,
-        load=None,
-        motor1_disturbance=None,
-        motor2_disturbance=None,
-        wall: Mapping | None = None,
-        gains=None,
+        reference: ProfileArg | None = None,
+        stiffness: ProfileArg | None = None,
+        load: ProfileArg | None = None,
+        motor1_disturbance: ProfileArg | None = None,
+        motor2_disturbance: ProfileArg | None = None,
+        wall: Wall | None = None,
+        gains: GainsArg | None = None,
         seed: int | None = None,
-        spring=None,
-        sensors: Mapping | None = None,
-        **options,
+        spring: SpringModel | None = None,
+        sensors: SensorOptions | None = None,
+        **options: Unpack[ScenarioOptions],
     ) -> SimResult:
         """Run a scenario of ``duration`` s with motor 1 in ``mode`` (one of :data:`MODES`).
 
@@ -382,7 +405,7 @@ class Simulator:
             )
         )
 
-    def run_spec(self, spec: Mapping) -> SimResult:
+    def run_spec(self, spec: Mapping[str, Any]) -> SimResult:
         """Run a scenario spec given as plain data (the JSON form of ``vssea_core::sim::spec::ScenarioSpec``)."""
         if isinstance(spec, Mapping):
             _check_samples(spec)
@@ -403,12 +426,12 @@ class Simulator:
             spec=plain,
         )
 
-    def experiment(self, name: str, **overrides) -> SimResult:
+    def experiment(self, name: ExperimentName | PanelName, **overrides: Unpack[RunArgs]) -> SimResult:
         """Run one of the paper's experiments (:data:`EXPERIMENTS`) with the paper's gains;
         ``overrides`` replace arguments of :meth:`run` (``spring="sdm"``, ``duration=2.0``, ...)."""
         return self.run(**{**self.experiment_kwargs(name), **overrides})
 
-    def experiment_kwargs(self, name: str) -> dict:
+    def experiment_kwargs(self, name: ExperimentName | PanelName) -> dict[str, Any]:
         """The keyword arguments of :meth:`run` for experiment ``name``, from the core's table of
         the paper's experiments (``vssea_core::sim::experiments``)."""
         return _experiment_kwargs(self, name)
@@ -440,4 +463,4 @@ def _deflection_for_torque(sim: Simulator, k: float, tau: float) -> float:
 
 
 #: The paper's experiments :meth:`Simulator.experiment` runs, by panel name: name -> what it shows.
-EXPERIMENTS: dict[str, str] = {name: doc for name, _, _, _, doc in _core.experiment_panels()}
+EXPERIMENTS: dict[PanelName, str] = {name: doc for name, _, _, _, doc in _core.experiment_panels()}
