@@ -263,6 +263,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_docs(args: argparse.Namespace) -> int:
+    from . import _docs
+
+    if args.name is None:
+        folder = _docs.folder()
+        if folder is None:
+            print("vssea: error: no documentation files are installed with this vssea", file=sys.stderr)
+            return 2
+        for name in _docs.names():
+            print(f"{name:12s} {folder / (name + '.md')}")
+        return 0
+    path = _docs.path(args.name)
+    print(path if args.path else path.read_text(encoding="utf-8"), end="\n" if args.path else "")
+    return 0
+
+
 def _cmd_experiments(args: argparse.Namespace) -> int:
     from . import experiments as E
 
@@ -631,6 +647,16 @@ def _parser() -> argparse.ArgumentParser:
 
     ex = sub.add_parser("experiments", help="list the experiments with their modes, variants and paper defaults")
     ex.set_defaults(func=_cmd_experiments)
+
+    dc = sub.add_parser(
+        "docs",
+        help="list the documentation files shipped with vssea (docs/*.md), or print one",
+        description="The documentation the docstrings, messages and the report cite as docs/NAME.md, shipped in the "
+        "package: without NAME, lists them with their paths; with NAME (mechanics, dynamics, ...), prints it.",
+    )
+    dc.add_argument("name", nargs="?", default=None, help="the document, e.g. dynamics (or docs/dynamics.md)")
+    dc.add_argument("--path", action="store_true", help="print the file's path instead of its text")
+    dc.set_defaults(func=_cmd_docs)
 
     rp = sub.add_parser(
         "reproduce",
