@@ -276,7 +276,7 @@ class Vsam:
     @overload
     def safe_deflection_reason(self, x_r: ArrayLike) -> np.ndarray: ...
     def safe_deflection_reason(self, x_r: ArrayLike) -> str | np.ndarray:
-        """The limit that binds at :meth:`safe_deflection`: one of :data:`VALIDITY_REASONS`
+        """The limit that binds at :meth:`safe_deflection` at roller position ``x_r`` (m): one of :data:`VALIDITY_REASONS`
         (``"valid"``: the hard stop binds first); an object array of the shape of ``x_r``, a
         ``str`` for a scalar."""
         shape, scalar, (x,) = flat(x_r, names=("x_r",), error=_core.ElasticaError)
