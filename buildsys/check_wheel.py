@@ -1,0 +1,43 @@
+"""Check a built wheel is what the project ships: abi3, tagged ``manylinux_2_28``, accepted by
+``auditwheel show`` for that policy or an older one, and carrying the documentation.
+
+Usage: ``python buildsys/check_wheel.py WHEEL`` (``.ci/run`` builds the wheel by the same
+``pip install .`` path, ``pip wheel .``, and runs this). Exits 1 with the reason otherwise.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import zipfile
+
+
+def main(argv: list[str]) -> int:
+    (wheel,) = argv
+    name = wheel.rsplit("/", 1)[-1]
+    problems = []
+    if "-abi3-" not in name:
+        problems.append(f"{name} is not an abi3 wheel")
+    if not name.endswith("manylinux_2_28_x86_64.whl"):
+        problems.append(f"{name} is not tagged manylinux_2_28_x86_64")
+    show = subprocess.run([sys.executable, "-m", "auditwheel", "show", wheel], capture_output=True, text=True)
+    print(show.stdout.strip())
+    m = re.search(r'consistent with\s+the following platform tag:\s*"manylinux_(\d+)_(\d+)_x86_64"', show.stdout)
+    if show.returncode != 0 or not m:
+        problems.append(f"auditwheel show does not accept it: {show.stdout.strip()} {show.stderr.strip()}")
+    elif (int(m.group(1)), int(m.group(2))) > (2, 28):
+        problems.append(f"it needs manylinux_{m.group(1)}_{m.group(2)}, newer than the tag's 2_28")
+    with zipfile.ZipFile(wheel) as z:
+        docs = [n for n in z.namelist() if n.startswith("vssea/docs/") and n.endswith(".md")]
+    if "vssea/docs/mechanics.md" not in docs:
+        problems.append("the documentation (vssea/docs/*.md) is missing")
+    for p in problems:
+        print(f"check_wheel: {p}", file=sys.stderr)
+    if not problems:
+        print(f"check_wheel: {name}: abi3, manylinux_2_28 (auditwheel: manylinux_{m.group(1)}_{m.group(2)}), {len(docs)} docs")
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
