@@ -1,8 +1,10 @@
 """Check a built wheel is what the project ships: abi3, tagged ``manylinux_2_28``, accepted by
 ``auditwheel show`` for that policy or an older one, and carrying the documentation.
 
-Usage: ``python buildsys/check_wheel.py WHEEL`` (``.ci/run`` builds the wheel by the same
-``pip install .`` path, ``pip wheel .``, and runs this). Exits 1 with the reason otherwise.
+Usage: ``python buildsys/check_wheel.py WHEEL [--installed]``; ``--installed`` also checks that
+the vssea of this Python was installed from exactly this wheel (every file's hash in its RECORD
+matches the installed file's). ``.ci/run`` runs it on the wheel its ``pip install ".[test]"``
+built. Exits 1 with the reason otherwise.
 """
 
 from __future__ import annotations
@@ -13,8 +15,25 @@ import sys
 import zipfile
 
 
+def _installed_differs(wheel: str) -> list[str]:
+    """Files of ``wheel`` whose installed copy (this Python's vssea) differs or is missing."""
+    import importlib.metadata
+
+    dist = importlib.metadata.distribution("vssea")
+    bad = []
+    with zipfile.ZipFile(wheel) as z:
+        for name in z.namelist():
+            if ".dist-info/" in name:
+                continue
+            path = dist.locate_file(name)
+            if not path.is_file() or path.read_bytes() != z.read(name):
+                bad.append(name)
+    return bad
+
+
 def main(argv: list[str]) -> int:
-    (wheel,) = argv
+    installed = "--installed" in argv
+    (wheel,) = [a for a in argv if a != "--installed"]
     name = wheel.rsplit("/", 1)[-1]
     problems = []
     if "-abi3-" not in name:
@@ -32,6 +51,10 @@ def main(argv: list[str]) -> int:
         docs = [n for n in z.namelist() if n.startswith("vssea/docs/") and n.endswith(".md")]
     if "vssea/docs/mechanics.md" not in docs:
         problems.append("the documentation (vssea/docs/*.md) is missing")
+    if installed:
+        differ = _installed_differs(wheel)
+        if differ:
+            problems.append(f"the installed vssea is not this wheel: {len(differ)} files differ ({', '.join(differ[:3])} ...)")
     for p in problems:
         print(f"check_wheel: {p}", file=sys.stderr)
     if not problems:

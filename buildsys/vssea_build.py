@@ -85,8 +85,23 @@ def build_wheel(
     wheel_directory: str, config_settings: Mapping[str, Any] | None = None, metadata_directory: str | None = None
 ) -> str:
     name = maturin.build_wheel(wheel_directory, _settings(config_settings), metadata_directory)
-    add_docs(pathlib.Path(wheel_directory) / name)
+    wheel = pathlib.Path(wheel_directory) / name
+    add_docs(wheel)
+    keep_copy(wheel)
     return name
+
+
+def keep_copy(wheel: pathlib.Path) -> pathlib.Path | None:
+    """Put the finished wheel (docs included) over maturin's own copy in its output folder
+    (``target/wheels/``, or ``$CARGO_TARGET_DIR/wheels/``), so the wheel ``pip install .`` installed
+    can be checked afterwards (``.ci/run``) without a second build: pip builds in a fresh isolated
+    environment each time, and cargo then rebuilds every crate."""
+    folder = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", "target")) / "wheels"
+    if not folder.is_dir():
+        return None
+    copy = folder / wheel.name
+    shutil.copy2(wheel, copy)
+    return copy
 
 
 def build_editable(

@@ -67,3 +67,16 @@ def test_an_installed_wheel_is_abi3_manylinux_2_28():
     import vssea._docs
 
     assert vssea._docs.folder() is not None and "dynamics" in vssea._docs.names()
+
+
+def test_the_finished_wheel_replaces_maturins_copy(tmp_path, monkeypatch):
+    """What .ci/run checks is the wheel pip installed, docs included, not maturin's first copy."""
+    monkeypatch.setenv("CARGO_TARGET_DIR", str(tmp_path / "target"))
+    (tmp_path / "target" / "wheels").mkdir(parents=True)
+    (tmp_path / "target" / "wheels" / "vssea.whl").write_bytes(b"maturin's")
+    (tmp_path / "out").mkdir()
+    final = tmp_path / "out" / "vssea.whl"
+    final.write_bytes(b"with the docs")
+    assert vssea_build.keep_copy(final).read_bytes() == b"with the docs"
+    monkeypatch.setenv("CARGO_TARGET_DIR", str(tmp_path / "nowhere"))
+    assert vssea_build.keep_copy(final) is None
