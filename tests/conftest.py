@@ -2,8 +2,14 @@ import json
 import pathlib
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 import vssea
+
+# Hypothesis' timing checks (the per-example deadline, "input generation is slow") measure how
+# busy the machine is, not the code: off for every test, so a loaded machine cannot fail one.
+settings.register_profile("vssea", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("vssea")
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
