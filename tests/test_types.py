@@ -89,6 +89,7 @@ def _refused(field: str, value: object, **extra: object) -> list[str]:
         (T.Derivative, "derivative", {}),
         (T.CurrentLimit, "plant.current_limit", {}),
         (T.MotorModel, "plant.motor_model", {}),
+        (T.ProfileKind, "reference.kind", {}),
         (T.WallSide, "wall.side", {"wall": {"angle": 0.1, "stiffness": 1.0, "damping": 0.0}}),
     ],
 )
