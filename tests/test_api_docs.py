@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import vssea
+import vssea.types
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
@@ -64,3 +65,24 @@ def test_public_functions_document_their_units_or_say_they_have_none():
             assert any(f" {u} " in f" {doc} " or f" {u}/" in doc for u in units), f"{cls.__name__}.{name}"
     for fn in (vssea.elastica.tip_load, vssea.elastica.load_for_deflection, vssea.elastica.roller_contact):
         assert "Raises" in (fn.__doc__ or ""), fn.__name__
+
+
+def test_every_public_name_has_a_docstring():
+    import inspect
+
+    missing = []
+    mods = [vssea, vssea.mechanics, vssea.elastica, vssea.simulation, vssea.results, vssea.experiments, vssea.analysis]
+    mods += [vssea.mass, vssea.device, vssea.protocol, vssea.types]
+    for m in mods:
+        for name in m.__all__:
+            obj = getattr(m, name)
+            if not (inspect.isfunction(obj) or inspect.isclass(obj)):
+                continue
+            if not (obj.__doc__ or "").strip():
+                missing.append(f"{m.__name__}.{name}")
+            for key, member in vars(obj).items() if inspect.isclass(obj) else ():
+                f = getattr(member, "__func__", member)
+                if not key.startswith("_") and (inspect.isfunction(f) or isinstance(member, property)):
+                    if not (member.__doc__ or "").strip():
+                        missing.append(f"{m.__name__}.{name}.{key}")
+    assert missing == []

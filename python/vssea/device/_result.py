@@ -79,10 +79,12 @@ class DeviceResult:
 
     @property
     def units(self) -> dict[str, str]:
+        """Channel name -> unit (:data:`RUN_CHANNELS`)."""
         return _UNITS
 
     @property
     def descriptions(self) -> dict[str, str]:
+        """Channel name -> meaning (:data:`RUN_CHANNELS`)."""
         return _DOCS
 
     @property
@@ -92,6 +94,7 @@ class DeviceResult:
 
     @property
     def rows(self) -> int:
+        """Rows of the log: executed plus missed ticks (``summary["rows"]``)."""
         return int(self.summary["rows"])
 
     @property
@@ -247,6 +250,7 @@ class TelemetryBlock:
 
     @property
     def ticks(self) -> np.ndarray:
+        """The tick number of each row of the block (int64; ``t = tick * dt``)."""
         return self.data[_INDEX["tick"]].astype(np.int64)
 
     def __repr__(self) -> str:
