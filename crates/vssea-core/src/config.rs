@@ -603,6 +603,110 @@ impl core::fmt::Display for ConfigFileError {
 #[cfg(feature = "std")]
 impl std::error::Error for ConfigFileError {}
 
+/// The layout of the configuration file this vssea writes: `version = 1` at the top of every
+/// file [`ActuatorConfig::to_toml_string`] gives.
+///
+/// Version 1 is the layout of every file written so far, whether it carries the key or not: a
+/// file without `version` is read as version 1. A file of a newer version is refused (its
+/// layout is unknown here), naming the field, its value and [`SUPPORTED_VERSIONS`].
+pub const CONFIG_VERSION: u32 = 1;
+
+/// The configuration file versions this vssea reads (older ones are migrated on reading).
+pub const SUPPORTED_VERSIONS: core::ops::RangeInclusive<u32> = 1..=CONFIG_VERSION;
+
+/// One step of the file layout: rewrites a document of version `n` in place into version
+/// `n + 1` (renamed or moved keys, a changed unit), or says why it cannot.
+#[cfg(feature = "std")]
+pub type Migration = fn(&mut toml::Table) -> Result<(), std::string::String>;
+
+/// The layout steps, oldest first: `MIGRATIONS[k]` turns version `k + 1` into `k + 2`, so
+/// `MIGRATIONS.len() + 1 == CONFIG_VERSION`. Empty while version 1 is the only layout; a change
+/// of the layout bumps [`CONFIG_VERSION`] and adds its step here, so every older file still
+/// reads (through [`migrate_table`]) and [`ActuatorConfig::migrate_toml`] rewrites it.
+#[cfg(feature = "std")]
+pub const MIGRATIONS: &[Migration] = &[];
+
+/// Bring `doc` (a configuration document of version `from`) to the newest version `steps`
+/// know (`steps.len() + 1`), applying `steps[from - 1..]` in order, and set its `version` key
+/// to that version. Returns the version reached, or the first step's error with the version
+/// it was migrating from. `from` outside `1..=steps.len() + 1` is refused.
+#[cfg(feature = "std")]
+pub fn migrate_table(
+    doc: &mut toml::Table,
+    from: u32,
+    steps: &[Migration],
+) -> Result<u32, std::string::String> {
+    let newest = steps.len() as u32 + 1;
+    if !(1..=newest).contains(&from) {
+        return Err(std::format!(
+            "version = {from}: no migration from it; supported versions: 1 to {newest}"
+        ));
+    }
+    for (k, step) in steps.iter().enumerate().skip(from as usize - 1) {
+        step(doc).map_err(|e| std::format!("migrating version {} to {}: {e}", k + 1, k + 2))?;
+    }
+    doc.insert("version".into(), toml::Value::Integer(i64::from(newest)));
+    Ok(newest)
+}
+
+/// The `version` of a configuration document: `Ok(1)` when absent (every file written before
+/// the key existed has the version-1 layout), the issue naming the field, the value and the
+/// supported versions when it is not a whole number in [`SUPPORTED_VERSIONS`].
+#[cfg(feature = "std")]
+fn file_version(text: &str, doc: &toml::de::DeTable<'_>) -> Result<u32, crate::diag::TomlIssue> {
+    use toml::de::DeValue;
+    let Some((k, v)) = doc.iter().find(|(k, _)| k.get_ref() == "version") else {
+        return Ok(1);
+    };
+    let raw = text.get(v.span()).unwrap_or("").trim();
+    let supported = std::format!(
+        "supported versions: {} to {}",
+        SUPPORTED_VERSIONS.start(),
+        SUPPORTED_VERSIONS.end()
+    );
+    let message = match v.get_ref() {
+        DeValue::Integer(i) => match i64::from_str_radix(i.as_str(), i.radix()) {
+            Ok(n) if (1..=i64::from(CONFIG_VERSION)).contains(&n) => return Ok(n as u32),
+            Ok(n) if n > i64::from(CONFIG_VERSION) => std::format!(
+                "version = {raw}: the file has a newer layout than this vssea ({}) reads; {supported} \
+                 (upgrade vssea to read it)",
+                env!("CARGO_PKG_VERSION")
+            ),
+            _ => std::format!("version = {raw}: not a configuration version; {supported}"),
+        },
+        other => std::format!(
+            "version = {raw}: expected a whole number (the file layout's version), found {}; {supported}",
+            other.type_str()
+        ),
+    };
+    Err(crate::diag::TomlIssue::at(
+        text,
+        k.span().start,
+        Some("version".into()),
+        message,
+    ))
+}
+
+/// `text` (a document of version `from`) migrated to [`CONFIG_VERSION`] by [`MIGRATIONS`].
+#[cfg(feature = "std")]
+fn migrate_text(
+    text: &str,
+    from: u32,
+) -> Result<std::string::String, std::vec::Vec<crate::diag::TomlIssue>> {
+    use crate::diag::TomlIssue;
+    let mut doc: toml::Table =
+        toml::from_str(text).map_err(|e| std::vec![TomlIssue::from_toml(text, &e)])?;
+    migrate_table(&mut doc, from, MIGRATIONS).map_err(|message| {
+        std::vec![TomlIssue {
+            key: Some("version".into()),
+            line: 0,
+            column: 0,
+            message,
+        }]
+    })?;
+    Ok(toml::to_string(&doc).expect("a parsed TOML table always serializes"))
+}
+
 /// The tables of the configuration file, in schema order.
 #[cfg(feature = "std")]
 const SECTIONS: [&str; 9] = [
@@ -646,16 +750,24 @@ impl ActuatorConfig {
             TomlIssue::at(text, offset, Some(key.into()), message)
         };
         let doc = doc.get_ref();
+        // The layout's version first: a newer file's tables mean something unknown here.
+        let version = file_version(text, doc).map_err(|i| std::vec![i])?;
+        if version < CONFIG_VERSION {
+            return Self::parse_toml(&migrate_text(text, version)?);
+        }
         let mut profile_at = None;
         // Unknown or malformed tables and keys.
         for (k, v) in doc.iter() {
             let name: &str = k.get_ref();
+            if name == "version" {
+                continue; // read above
+            }
             let Some(section) = SECTIONS.iter().find(|s| **s == name) else {
                 issues.push(issue(
                     k.span().start,
                     name,
                     format!(
-                        "unknown table `{name}`, expected one of {}",
+                        "unknown table `{name}`, expected `version` or one of {}",
                         SECTIONS.join(", ")
                     ),
                 ));
@@ -802,9 +914,65 @@ impl ActuatorConfig {
         }
     }
 
-    /// The configuration as a TOML document (every field written; round-trips exactly).
+    /// The configuration as a TOML document of the current layout (`version =`
+    /// [`CONFIG_VERSION`] first, then every field; round-trips exactly).
     pub fn to_toml_string(&self) -> std::string::String {
+        std::format!("version = {CONFIG_VERSION}\n\n{}", self.tables_toml())
+    }
+
+    /// The tables alone (what a map header and a device configuration embed).
+    fn tables_toml(&self) -> std::string::String {
         toml::to_string(self).expect("a config of plain numbers always serializes")
+    }
+
+    /// [`to_toml_string`](Self::to_toml_string) with every field's unit and allowed range as a
+    /// comment after its value, and the cross-field rules in the header. Comments are not
+    /// data: the text parses to the same configuration.
+    pub fn to_toml_commented(&self) -> std::string::String {
+        use core::fmt::Write;
+        let mut out = std::format!(
+            "# vssea actuator configuration, file layout version {CONFIG_VERSION}. SI units and radians;\n\
+             # after each value: its unit and allowed range (inclusive). Also required:\n\
+             # rollers.min < rollers.max < leaf.length, leaf.thickness < leaf.width,\n\
+             # motor1/motor2 current_continuous <= current_peak. [leaf.profile] (optional,\n\
+             # absent: the uniform leaf) is described in docs/mechanics.md.\n\
+             version = {CONFIG_VERSION}\n\n"
+        );
+        let mut section = "";
+        for line in self.tables_toml().lines() {
+            let t = line.trim();
+            if let Some(name) = t.strip_prefix('[').and_then(|r| r.strip_suffix(']')) {
+                section = name;
+            }
+            let field = t.split_once('=').and_then(|(k, _)| {
+                let name = std::format!("{section}.{}", k.trim());
+                FIELDS.iter().find(|f| f.name == name)
+            });
+            match field {
+                Some(f) => {
+                    let unit = match (f.unit, f.integer) {
+                        ("1", true) => "count (whole number)",
+                        ("1", false) => "dimensionless",
+                        (u, _) => u,
+                    };
+                    let _ = writeln!(out, "{line}  # {unit}, in [{}, {}]", f.min, f.max);
+                }
+                None => {
+                    out.push_str(line);
+                    out.push('\n');
+                }
+            }
+        }
+        out
+    }
+
+    /// Rewrite a configuration document of any supported version (one without `version` is
+    /// version 1) into the current layout: the steps of [`MIGRATIONS`] from its version on,
+    /// then checked as [`from_toml_str`](Self::from_toml_str) checks a file, and written as
+    /// [`to_toml_string`](Self::to_toml_string) writes it. A newer version is refused naming
+    /// the field, the value and the supported versions.
+    pub fn migrate_toml(text: &str) -> Result<std::string::String, ConfigFileError> {
+        Self::from_toml_str(text).map(|c| c.to_toml_string())
     }
 
     /// Read and validate a TOML file: I/O errors and every problem of the text name the file.
@@ -896,7 +1064,155 @@ mod tests {
     fn toml_round_trip_is_exact() {
         let c = ActuatorConfig::paper_prototype();
         let text = c.to_toml_string();
+        assert!(text.starts_with("version = 1\n"), "{text}");
         assert_eq!(ActuatorConfig::from_toml_str(&text).unwrap(), c);
+    }
+
+    /// The commented document parses to the same configuration (also with a profiled leaf,
+    /// whose table has no schema fields), and every schema field's line carries its own unit
+    /// and range.
+    #[test]
+    fn commented_toml_round_trips_and_names_every_unit_and_range() {
+        let mut c = ActuatorConfig::paper_prototype();
+        for cfg in [c, {
+            c.leaf.profile = LeafProfile::Tapered {
+                width_tip: 0.009,
+                thickness_tip: 0.001,
+            };
+            c
+        }] {
+            let text = cfg.to_toml_commented();
+            assert_eq!(ActuatorConfig::from_toml_str(&text).unwrap(), cfg, "{text}");
+            assert_eq!(
+                ActuatorConfig::migrate_toml(&text).unwrap(),
+                cfg.to_toml_string()
+            );
+            for f in FIELDS {
+                let (section, key) = f.name.split_once('.').unwrap();
+                let start = text.find(&std::format!("[{section}]\n")).unwrap();
+                let line = text[start..]
+                    .lines()
+                    .find(|l| l.starts_with(&std::format!("{key} = ")))
+                    .unwrap();
+                let (value, comment) = line.split_once("  # ").unwrap();
+                let v: f64 = value.split_once(" = ").unwrap().1.parse().unwrap();
+                assert_eq!(v, f.get(&cfg), "{line}");
+                assert!(
+                    comment.ends_with(&std::format!(", in [{}, {}]", f.min, f.max)),
+                    "{line}"
+                );
+                if f.unit != "1" {
+                    assert!(comment.starts_with(&std::format!("{}, ", f.unit)), "{line}");
+                }
+            }
+        }
+        let text = ActuatorConfig::paper_prototype().to_toml_commented();
+        assert!(
+            text.contains("\nthickness = 0.0015  # m, in [0.000001, 0.1]\n"),
+            "{text}"
+        );
+        assert!(
+            text.contains("\ncount = 8  # count (whole number), in [1, 64]\n"),
+            "{text}"
+        );
+        assert!(
+            text.contains("\nefficiency = 0.95  # dimensionless, in [0.01, 1]\n"),
+            "{text}"
+        );
+    }
+
+    /// A file written before the `version` key existed is version 1: it reads unchanged and
+    /// migrates to the current layout.
+    #[test]
+    fn unversioned_file_is_version_one_and_migrates() {
+        let c = ActuatorConfig::paper_prototype();
+        let old = c.tables_toml();
+        assert!(!old.contains("version"));
+        assert_eq!(ActuatorConfig::from_toml_str(&old).unwrap(), c);
+        let migrated = ActuatorConfig::migrate_toml(&old).unwrap();
+        assert_eq!(migrated, c.to_toml_string());
+        assert!(migrated.starts_with(&std::format!("version = {CONFIG_VERSION}\n")));
+        assert_eq!(MIGRATIONS.len() as u32 + 1, CONFIG_VERSION);
+        assert_eq!(*SUPPORTED_VERSIONS.end(), CONFIG_VERSION);
+    }
+
+    /// A version this vssea does not know is refused naming the field, the value and the
+    /// supported versions; so are a version that is not a whole number and version 0.
+    #[test]
+    fn unknown_version_is_refused_naming_field_value_and_supported() {
+        let body = ActuatorConfig::paper_prototype().tables_toml();
+        for (v, says) in [
+            ("2", "version = 2: the file has a newer layout"),
+            ("0", "version = 0: not a configuration version"),
+            ("-3", "version = -3: not a configuration version"),
+            ("\"1\"", "version = \"1\": expected a whole number"),
+            ("1.0", "version = 1.0: expected a whole number"),
+        ] {
+            let text = std::format!("version = {v}\n{body}");
+            let e = ActuatorConfig::from_toml_str(&text).unwrap_err();
+            let ConfigFileError::Toml { issues, .. } = &e else {
+                panic!("{e}")
+            };
+            assert_eq!(issues.len(), 1, "{e}");
+            assert_eq!(issues[0].key.as_deref(), Some("version"), "{e}");
+            assert_eq!((issues[0].line, issues[0].column), (1, 1), "{e}");
+            assert!(issues[0].message.contains(says), "{e}");
+            assert!(
+                issues[0].message.contains("supported versions: 1 to 1"),
+                "{e}"
+            );
+            assert!(ActuatorConfig::migrate_toml(&text).is_err());
+        }
+    }
+
+    /// The migration chain on a layout history made up for the test (the real one has a single
+    /// version): version 1 named the thickness `t` in mm, version 2 renamed it, version 3 made
+    /// it metres. Each document is brought to the newest version by exactly its own steps.
+    #[test]
+    fn migration_chain_applies_the_steps_from_the_files_version_in_order() {
+        fn rename(d: &mut toml::Table) -> Result<(), std::string::String> {
+            let leaf = d["leaf"].as_table_mut().ok_or("no [leaf]")?;
+            let t = leaf.remove("t").ok_or("leaf.t is missing")?;
+            leaf.insert("thickness_mm".into(), t);
+            Ok(())
+        }
+        fn metres(d: &mut toml::Table) -> Result<(), std::string::String> {
+            let leaf = d["leaf"].as_table_mut().ok_or("no [leaf]")?;
+            let mm = leaf
+                .remove("thickness_mm")
+                .and_then(|v| v.as_float())
+                .ok_or("leaf.thickness_mm is missing")?;
+            leaf.insert("thickness".into(), toml::Value::Float(mm * 1e-3));
+            Ok(())
+        }
+        let steps: &[Migration] = &[rename, metres];
+        let c = ActuatorConfig::paper_prototype();
+        let v1 = c.tables_toml().replacen("thickness = 0.0015", "t = 1.5", 1);
+        let mut doc: toml::Table = toml::from_str(&v1).unwrap();
+        assert_eq!(migrate_table(&mut doc, 1, steps), Ok(3));
+        assert_eq!(doc["version"].as_integer(), Some(3));
+        doc.remove("version");
+        assert_eq!(
+            ActuatorConfig::from_toml_str(&toml::to_string(&doc).unwrap()).unwrap(),
+            c
+        );
+        // A version-2 file takes the second step only.
+        let v2 = c
+            .tables_toml()
+            .replacen("thickness = 0.0015", "thickness_mm = 1.5", 1);
+        let mut doc: toml::Table = toml::from_str(&v2).unwrap();
+        assert_eq!(migrate_table(&mut doc, 2, steps), Ok(3));
+        assert_eq!(doc["leaf"]["thickness"].as_float(), Some(1.5e-3));
+        // The newest version takes none; unknown versions and failing steps say which.
+        let mut doc: toml::Table = toml::from_str(&c.tables_toml()).unwrap();
+        assert_eq!(migrate_table(&mut doc, 3, steps), Ok(3));
+        let e = migrate_table(&mut doc, 4, steps).unwrap_err();
+        assert!(
+            e.contains("version = 4") && e.contains("supported versions: 1 to 3"),
+            "{e}"
+        );
+        let e = migrate_table(&mut doc, 1, steps).unwrap_err();
+        assert_eq!(e, "migrating version 1 to 2: leaf.t is missing");
     }
 
     /// Every problem of a file at once, each with its key, line and column: a wrong type, a
