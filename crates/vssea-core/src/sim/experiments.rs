@@ -169,6 +169,11 @@ pub fn param_info(name: &str) -> Option<&'static ParamInfo> {
     PARAMS.iter().find(|p| p.name == name)
 }
 
+/// Parameters whose unit in one experiment differs from [`PARAMS`]': `(experiment, parameter,
+/// unit)`. Fig. 12's `amplitude` is the sine's amplitude as a fraction of the deflection step
+/// (its scenario multiplies it by the deflection), not an angle.
+pub const UNIT_EXCEPTIONS: &[(&str, &str, &str)] = &[("fig12", "amplitude", "1")];
+
 /// Defaults that apply in one scope: `"*"`, a mode, a variant or `"mode/variant"`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Scope {
@@ -886,6 +891,17 @@ impl Experiment {
             .join("/")
     }
 
+    /// The unit of parameter `name` in this experiment ([`PARAMS`]', or the experiment's
+    /// [`UNIT_EXCEPTIONS`] entry); `""` for a name that is no parameter.
+    pub fn unit(&self, name: &str) -> &'static str {
+        UNIT_EXCEPTIONS
+            .iter()
+            .find(|(e, n, _)| *e == self.name && *n == name)
+            .map(|(_, _, u)| *u)
+            .or_else(|| param_info(name).map(|p| p.unit))
+            .unwrap_or("")
+    }
+
     /// Every parameter any panel of this experiment takes, sorted.
     pub fn param_names(&self) -> Vec<&'static str> {
         let mut v: Vec<&'static str> = self
@@ -975,7 +991,7 @@ impl Experiment {
                     experiment: self.name,
                     name: key,
                     expected: d.kind(),
-                    unit: param_info(key).map_or("", |p| p.unit),
+                    unit: self.unit(key),
                     got: *v,
                 });
             }
@@ -1267,6 +1283,41 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Each unit exception names a parameter its experiment takes, and is true: Fig. 12's
+    /// `amplitude` scales the deflection (doubling the deflection doubles the sine's amplitude
+    /// in rad), while Fig. 11's is an angle itself.
+    #[test]
+    fn unit_exceptions_are_parameters_of_their_experiment_and_true() {
+        for (name, param, unit) in UNIT_EXCEPTIONS {
+            let e = experiment(name).unwrap();
+            assert!(e.param_names().contains(param), "{name}: {param}");
+            assert_eq!(e.unit(param), *unit);
+            assert_ne!(
+                param_info(param).unwrap().unit,
+                *unit,
+                "{name}: {param} is no exception"
+            );
+        }
+        assert_eq!(experiment("fig11").unwrap().unit("amplitude"), "rad");
+        assert_eq!(experiment("fig11").unwrap().unit("colour"), "");
+        let e = experiment("fig12").unwrap();
+        let cfg = ActuatorConfig::paper_prototype();
+        let sine = |dq: f64| {
+            let p = e
+                .params(None, Some("tracking"), &[("deflection", Value::Number(dq))])
+                .unwrap();
+            let spec = e.spec_json(&p, &cfg, None).unwrap();
+            spec["reference"]["amplitude"].as_f64().unwrap()
+        };
+        let a = e
+            .params(None, Some("tracking"), &[])
+            .unwrap()
+            .num("amplitude")
+            .unwrap();
+        assert_eq!(sine(0.1), a * 0.1);
+        assert_eq!(sine(0.2), a * 0.2);
     }
 
     #[test]
