@@ -15,7 +15,7 @@ use vssea_core::link::protocol::Calibration;
 use vssea_core::plant::dynamics::SpringModel;
 use vssea_core::plant::hardware::Backend;
 use vssea_core::realtime::clock::{Clock, SteppedClock, WallClock};
-use vssea_core::realtime::log::RUN_CHANNELS;
+use vssea_core::realtime::log::{RowQueue, RUN_CHANNELS};
 use vssea_core::realtime::manager::{run_into, simulated_backend, RunOptions, StopReason};
 use vssea_core::sim::Scenario;
 use vssea_core::sim::ScenarioController;
@@ -112,4 +112,58 @@ fn calibration_allocates_nothing() {
     assert_eq!(summary.stop, StopReason::Done, "{}", summary.stop);
     assert!(c.outcome().unwrap().is_ok());
     assert_eq!(allocations, 0);
+}
+
+/// The queue that carries a run's rows to an observer in another thread (the telemetry
+/// callback, the live view) allocates nothing in the loop: allocated before it with the run's
+/// tick count, every row is copied in; full, rows are counted as dropped, still without
+/// allocating, and the run's own log is complete either way.
+#[test]
+fn the_telemetry_queue_allocates_nothing() {
+    let cfg = ActuatorConfig::paper_prototype();
+    let mut sc = Scenario::new(&cfg, Mode::LinkPosition, 0.2);
+    sc.plant.spring = SpringModel::SmallDeflection;
+    let ticks = sc.ticks();
+    for (capacity, kept) in [(ticks, ticks), (50, 50)] {
+        let mut out = vec![0.0; RUN_CHANNELS.len() * ticks];
+        let mut hw = simulated_backend(&cfg, None, &sc).unwrap();
+        let opts = RunOptions::for_config(&cfg, sc.dt).unwrap();
+        let mut queue = RowQueue::with_capacity(capacity);
+        let (summary, allocations) = watched(|| {
+            let mut ctl = ScenarioController::new(&cfg, None, &sc).unwrap();
+            run_into(
+                &mut ctl,
+                &mut hw,
+                &mut SteppedClock::new(),
+                &opts,
+                &AtomicBool::new(false),
+                &mut |row| {
+                    queue.push(row);
+                    true
+                },
+                &mut out,
+            )
+            .unwrap()
+        });
+        assert_eq!(summary.stop, StopReason::Completed);
+        assert_eq!(summary.rows, ticks);
+        assert_eq!(allocations, 0, "capacity {capacity}");
+        assert_eq!(queue.rows().len(), kept);
+        assert_eq!(queue.dropped(), (ticks - kept) as u64);
+        // The queued rows are the log's first rows, bit for bit.
+        for (k, r) in queue.rows().iter().enumerate() {
+            for (c, v) in r.iter().enumerate() {
+                assert_eq!(
+                    v.to_bits(),
+                    out[c * ticks + k].to_bits(),
+                    "row {k} channel {c}"
+                );
+            }
+        }
+        queue.clear();
+        assert_eq!(
+            (queue.rows().len(), queue.dropped(), queue.capacity()),
+            (0, 0, capacity)
+        );
+    }
 }

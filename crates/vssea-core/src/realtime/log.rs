@@ -218,6 +218,62 @@ pub(crate) fn store(out: &mut [f64], capacity: usize, k: usize, row: &TickRow) {
     }
 }
 
+/// The rows of a run on their way to an observer in another thread (a live view, a
+/// telemetry callback), in a buffer allocated before the loop: [`push`](Self::push) never
+/// allocates. When the buffer is full the row is not copied but counted in
+/// [`dropped`](Self::dropped): the run's log keeps every row, only the copy for display is lost.
+/// Sized with the run's `max_ticks`, it never drops. A consumer swaps a cleared queue of the same
+/// capacity in (`core::mem::swap`, under its lock) and reads the full one outside the loop.
+#[derive(Clone, Debug)]
+pub struct RowQueue {
+    rows: Vec<[f64; RUN_CHANNEL_COUNT]>,
+    dropped: u64,
+}
+
+impl RowQueue {
+    /// An empty queue holding up to `rows` rows (allocated now).
+    pub fn with_capacity(rows: usize) -> Self {
+        RowQueue {
+            rows: Vec::with_capacity(rows),
+            dropped: 0,
+        }
+    }
+
+    /// Copy `row` in if there is room (`true`), else count it as dropped (`false`); never
+    /// allocates.
+    #[inline]
+    pub fn push(&mut self, row: &TickRow) -> bool {
+        if self.rows.len() < self.rows.capacity() {
+            self.rows.push(row.values());
+            true
+        } else {
+            self.dropped += 1;
+            false
+        }
+    }
+
+    /// The rows copied in since the last [`clear`](Self::clear), oldest first.
+    pub fn rows(&self) -> &[[f64; RUN_CHANNEL_COUNT]] {
+        &self.rows
+    }
+
+    /// Rows that found the queue full since the last [`clear`](Self::clear).
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Rows the queue holds at most.
+    pub fn capacity(&self) -> usize {
+        self.rows.capacity()
+    }
+
+    /// Empty it and reset the dropped count, keeping the buffer.
+    pub fn clear(&mut self) {
+        self.rows.clear();
+        self.dropped = 0;
+    }
+}
+
 /// What a [`FaultEvent`] is about.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum FaultCause {
