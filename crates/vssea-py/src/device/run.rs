@@ -18,12 +18,13 @@ use std::time::Duration;
 use vssea_core::control::calibrate::{
     CalibrationError as CoreCalibrationError, CalibrationReport, EndStop, HomingOptions,
 };
+use vssea_core::control::loop_controller::LoopController;
 use vssea_core::fault::SetupError;
 use vssea_core::link::protocol::{Calibration, SensorDecoder};
 use vssea_core::link::LinkClock;
 use vssea_core::overlay::overlay;
 use vssea_core::plant::sensors::SensorOptions;
-use vssea_core::realtime::log::{TickRow, RUN_CHANNELS, RUN_CHANNEL_COUNT};
+use vssea_core::realtime::log::{RowQueue, TickRow, RUN_CHANNELS, RUN_CHANNEL_COUNT};
 use vssea_core::realtime::manager::{
     self, run_calibration, simulated_backend, ClockChoice, RunLog, RunOptions, StopReason,
     TimingReport,
@@ -58,16 +59,20 @@ impl StopFlag {
 /// Run `work` (given the observer the manager calls per row) in its own thread with the GIL
 /// released; this thread wakes every `interval` to hand the rows logged since to `observer`
 /// (a `(len(RUN_CHANNELS), rows)` float64 array) and to check for Ctrl-C, which sets `stop`.
-/// Returns `work`'s output and the exception that stopped it (Ctrl-C, the observer's), so the
-/// log is never lost.
+/// The rows cross in a [`RowQueue`] of `capacity` rows allocated before the run (the run's
+/// `max_ticks`: nothing is dropped) swapped for an empty one under a lock held only for the
+/// swap or one row's copy, so the loop never allocates and never waits on the observer.
+/// Returns `work`'s output, the exception that stopped it (Ctrl-C, the observer's), so the
+/// log is never lost, and the rows the queue dropped.
 fn drive<T: Send>(
     py: Python<'_>,
     name: &str,
     observer: Option<&Py<PyAny>>,
     interval: f64,
     stop: &AtomicBool,
+    capacity: usize,
     work: impl FnOnce(&mut dyn FnMut(&TickRow) -> bool) -> T + Send,
-) -> R<(T, Option<PyErr>)> {
+) -> R<(T, Option<PyErr>, u64)> {
     let interval = Duration::from_secs_f64(if interval.is_finite() {
         interval.clamp(1e-3, 10.0)
     } else {
@@ -75,9 +80,12 @@ fn drive<T: Send>(
     });
     let observer_failed = AtomicBool::new(false);
     let want_rows = observer.is_some();
-    let queue: Mutex<Vec<[f64; RUN_CHANNEL_COUNT]>> = Mutex::new(Vec::new());
+    let size = if want_rows { capacity } else { 0 };
+    let queue = Mutex::new(RowQueue::with_capacity(size));
+    let mut spare = RowQueue::with_capacity(size);
+    let mut dropped = 0u64;
     let mut pending: Option<PyErr> = None;
-    let deliver = |py: Python<'_>, rows: Vec<[f64; RUN_CHANNEL_COUNT]>| -> PyResult<()> {
+    let deliver = |py: Python<'_>, rows: &[[f64; RUN_CHANNEL_COUNT]]| -> PyResult<()> {
         let Some(cb) = observer else { return Ok(()) };
         if rows.is_empty() {
             return Ok(());
@@ -101,7 +109,7 @@ fn drive<T: Send>(
                     let mut obs = |row: &TickRow| {
                         if want_rows {
                             if let Ok(mut q) = queue.lock() {
-                                q.push(row.values());
+                                q.push(row);
                             }
                         }
                         !observer_failed.load(Ordering::Relaxed)
@@ -118,16 +126,17 @@ fn drive<T: Send>(
                             stop.store(true, Ordering::Relaxed);
                         }
                     }
-                    let rows = queue
-                        .lock()
-                        .map(|mut q| std::mem::take(&mut *q))
-                        .unwrap_or_default();
+                    if let Ok(mut q) = queue.lock() {
+                        std::mem::swap(&mut *q, &mut spare);
+                    }
+                    dropped += spare.dropped();
                     if !observer_failed.load(Ordering::Relaxed) {
-                        if let Err(e) = deliver(py, rows) {
+                        if let Err(e) = deliver(py, spare.rows()) {
                             observer_failed.store(true, Ordering::Relaxed);
                             pending.get_or_insert(e);
                         }
                     }
+                    spare.clear();
                 });
                 if done {
                     break;
@@ -141,7 +150,7 @@ fn drive<T: Send>(
             })
         })
     });
-    Ok((out.map_err(Error)?, pending))
+    Ok((out.map_err(Error)?, pending, dropped))
 }
 
 fn percentiles<'py>(
@@ -351,12 +360,14 @@ pub(crate) fn run_device<'py>(
     })?;
     let stop: Arc<AtomicBool> =
         stop.map_or_else(|| Arc::new(AtomicBool::new(false)), |f| f.0.clone());
-    let (log, mut pending) = drive(
+    let capacity = ctl.max_ticks() as usize;
+    let (log, mut pending, dropped) = drive(
         py,
         "vssea-runner",
         observer.as_ref(),
         interval,
         &stop,
+        capacity,
         |obs| {
             let mut clock = choice.clock();
             manager::run(&mut ctl, which.backend(), clock.as_mut(), &opts, &stop, obs)
@@ -364,6 +375,9 @@ pub(crate) fn run_device<'py>(
     )?;
     let log = log?;
     let summary = summary_dict(py, &log, sc.dt, &which, link_clock).map_err(Error)?;
+    summary
+        .set_item("telemetry_dropped", dropped)
+        .map_err(Error)?;
     if let Which::Driver(d) = &mut which {
         if let Some((call, e)) = d.error.take() {
             summary.set_item("driver_call", call).map_err(Error)?;
@@ -509,12 +523,16 @@ pub(crate) fn calibrate_device<'py>(
     })?;
     let stop: Arc<AtomicBool> =
         stop.map_or_else(|| Arc::new(AtomicBool::new(false)), |f| f.0.clone());
-    let (run, pending) = drive(
+    // The calibration's longest run (a set-up error is run_calibration's to report).
+    let capacity = vssea_core::control::calibrate::Calibrator::new(&cfg, &cal, &h, dt)
+        .map_or(0, |c| c.max_ticks() as usize);
+    let (run, pending, _) = drive(
         py,
         "vssea-calibrate",
         observer.as_ref(),
         interval,
         &stop,
+        capacity,
         |obs| {
             let mut clock = choice.clock();
             run_calibration(
