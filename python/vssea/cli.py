@@ -72,7 +72,8 @@ def _cmd_map_build(args: argparse.Namespace) -> int:
 
 
 def _cmd_config_show(args: argparse.Namespace) -> int:
-    print(_config(args.file).to_toml_string(), end="")
+    # Any supported layout version in, the current one out (with units and ranges as comments).
+    print(_config(args.file).to_toml_string(comments=not args.bare), end="")
     return 0
 
 
@@ -272,10 +273,15 @@ def _cmd_experiments(args: argparse.Namespace) -> int:
         for mode, variant in exp.panels():
             p = exp.params(mode, variant)
             print(
-                f"       {exp.label(mode, variant)}: "
-                + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in p.items())
+                f"       {exp.label(mode, variant)}: " + ", ".join(_with_unit(k, v, exp.units.get(k, "")) for k, v in p.items())
             )
     return 0
+
+
+def _with_unit(key: str, value, unit: str) -> str:
+    """``stiffness=985 Nm/rad``: a parameter with its unit (none for flags, counts and ratios)."""
+    text = f"{value:g}" if isinstance(value, float) else str(value)
+    return f"{key}={text} {unit}" if unit and unit not in ("1", "bool") else f"{key}={text}"
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -547,8 +553,13 @@ def _parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_cmd_map_build)
 
     cp = sub.add_parser("config", help="actuator configurations").add_subparsers(dest="config_command", required=True)
-    s = cp.add_parser("show", help="print a configuration as TOML (default: the paper prototype)")
+    s = cp.add_parser(
+        "show",
+        help="print a configuration as TOML with each value's unit and allowed range as comments (default: the paper "
+        "prototype); a file of an older layout version is printed in the current one",
+    )
     s.add_argument("file", nargs="?", help="configuration TOML to read")
+    s.add_argument("--bare", action="store_true", help="without the comments")
     s.set_defaults(func=_cmd_config_show)
     v = cp.add_parser("validate", help="check a configuration TOML file")
     v.add_argument("file")

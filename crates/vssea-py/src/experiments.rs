@@ -43,7 +43,7 @@ fn overrides(e: &Experiment, d: &Bound<'_, PyDict>) -> R<Vec<(String, Value)>> {
         } else if let Ok(x) = v.extract::<f64>() {
             Value::Number(x)
         } else {
-            let unit = ex::param_info(&key).map_or("", |p| p.unit);
+            let unit = e.unit(&key);
             return Err(Error(ScenarioError::new_err(format!(
                 "{}: parameter {key:?} expects a number ({unit}), got {}",
                 e.name,
@@ -80,7 +80,7 @@ fn experiment_table(py: Python<'_>) -> PyResult<Bound<'_, PyList>> {
         d.set_item("needs_map", e.needs_map)?;
         let units = PyDict::new(py);
         for name in e.param_names() {
-            units.set_item(name, ex::param_info(name).map_or("", |p| p.unit))?;
+            units.set_item(name, e.unit(name))?;
         }
         d.set_item("units", units)?;
         list.append(d)?;

@@ -63,7 +63,8 @@ impl ActuatorConfig {
         ActuatorConfig(CoreConfig::paper_prototype())
     }
 
-    /// Parse and validate a TOML document (every field required, unknown fields rejected).
+    /// Parse and validate a TOML document (every field required, unknown fields rejected; a
+    /// document without `version` is of layout version 1, a newer version is refused naming it).
     #[staticmethod]
     fn from_toml_string(text: &str) -> R<Self> {
         Ok(ActuatorConfig(CoreConfig::from_toml_str(text)?))
@@ -75,9 +76,16 @@ impl ActuatorConfig {
         Ok(ActuatorConfig(CoreConfig::from_toml_file(&path)?))
     }
 
-    /// The configuration as TOML text.
-    fn to_toml_string(&self) -> String {
-        self.0.to_toml_string()
+    /// The configuration as TOML text of the current layout (`version = ...` first). With
+    /// `comments=True`, each value is followed by its unit and allowed range as a comment (the
+    /// text still parses to the same configuration).
+    #[pyo3(signature = (comments=false))]
+    fn to_toml_string(&self, comments: bool) -> String {
+        if comments {
+            self.0.to_toml_commented()
+        } else {
+            self.0.to_toml_string()
+        }
     }
 
     /// Write the configuration to a TOML file.
