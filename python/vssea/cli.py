@@ -154,6 +154,9 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
     options = {"log_dir": runs, "telemetry": None if args.quiet else progress, "realtime_priority": args.rt_priority}
     dev = _device(args, cfg, raise_on_fault=False, **options)
     kwargs = E.run_kwargs(dev, exp, params, mode, variant)
+    live = _live_view(args, exp.label(mode, variant), kwargs, options["telemetry"])
+    if live is not None:
+        dev.telemetry = live[1]
 
     def term(signum, frame):
         raise KeyboardInterrupt
@@ -179,7 +182,42 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
     if r.link:
         print("- host link: " + ", ".join(f"{k} {v}" for k, v in r.link.items()))
     print(r.timing["text"], end="")
+    if live is not None:
+        print(f"- {live[0].summary()}")
+        if live[0].png is None and not _headless():
+            import matplotlib.pyplot as plt
+
+            print("(close the live view's window to exit)", flush=True)
+            plt.show()
     return 0 if r.completed else 1
+
+
+def _headless() -> bool:
+    from .live import headless
+
+    return headless()
+
+
+def _live_view(args: argparse.Namespace, label: str, kwargs: dict, progress):
+    """``--live``: the view and the telemetry callback feeding it (and the progress lines); without a
+    display each frame goes to ``OUT/live.png``."""
+    if not args.live:
+        return None
+    from .live import LiveView
+
+    png = None
+    if _headless():
+        os.makedirs(args.out, exist_ok=True)
+        png = os.path.join(args.out, "live.png")
+        print(f"live view: no display (matplotlib backend is headless): each frame is written to {png}", flush=True)
+    view = LiveView(dt=float(kwargs.get("dt", 1e-3)), png=png, title=label)
+
+    def telemetry(block):
+        if progress is not None:
+            progress(block)
+        view.update(block)
+
+    return view, telemetry
 
 
 def _device(args: argparse.Namespace, cfg, **options):
@@ -241,6 +279,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     exp, mode, variant = E.resolve(args.experiment, args.mode, args.variant)
     if args.device or args.device_config:
         return _cmd_run_device(args, exp, mode, variant)
+    if args.live:
+        raise VsseaError("--live shows a device run: give --device ADDR|sim (or --device-config FILE)")
     run = E.run(exp.name, mode, variant, config=_config(args.config), **_settings(args.set))
     os.makedirs(args.out, exist_ok=True)
     base = os.path.join(args.out, exp.label(mode, variant).replace("/", "_"))
@@ -602,6 +642,12 @@ def _parser() -> argparse.ArgumentParser:
         "normal priority and says so)",
     )
     r.add_argument("--quiet", action="store_true", help="with --device: no progress lines")
+    r.add_argument(
+        "--live",
+        action="store_true",
+        help="with --device: plot the telemetry as it arrives (a matplotlib window; without a display, OUT/live.png); "
+        "frames are skipped for display only when drawing falls behind, the run's log keeps every row",
+    )
     r.set_defaults(func=_cmd_run)
 
     ca = sub.add_parser(
