@@ -934,8 +934,9 @@ impl ActuatorConfig {
             "# vssea actuator configuration, file layout version {CONFIG_VERSION}. SI units and radians;\n\
              # after each value: its unit and allowed range (inclusive). Also required:\n\
              # rollers.min < rollers.max < leaf.length, leaf.thickness < leaf.width,\n\
-             # motor1/motor2 current_continuous <= current_peak. [leaf.profile] (optional,\n\
-             # absent: the uniform leaf) is described in docs/mechanics.md.\n\
+             # motor1/motor2 current_continuous <= current_peak. The optional [leaf.profile]\n\
+             # shapes the leaf along its length (kind = \"tapered\", \"stepped\" or \"table\"; SI\n\
+             # units); absent, the leaf is the uniform one [leaf] describes.\n\
              version = {CONFIG_VERSION}\n\n"
         );
         let mut section = "";
