@@ -74,7 +74,8 @@ def _cmd_map_build(args: argparse.Namespace) -> int:
 
 
 def _cmd_config_show(args: argparse.Namespace) -> int:
-    print(_config(args.file).to_toml_string(), end="")
+    # Any supported layout version in, the current one out (with units and ranges as comments).
+    print(_config(args.file).to_toml_string(comments=not args.bare), end="")
     return 0
 
 
@@ -175,6 +176,9 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
     options = {"log_dir": runs, "telemetry": None if args.quiet else progress, "realtime_priority": args.rt_priority}
     dev = _device(args, cfg, raise_on_fault=False, **options)
     kwargs = E.run_kwargs(dev, exp, params, mode, variant)
+    live = _live_view(args, exp.label(mode, variant), kwargs, options["telemetry"])
+    if live is not None:
+        dev.telemetry = live[1]
 
     def term(signum, frame):
         raise KeyboardInterrupt
@@ -201,7 +205,42 @@ def _cmd_run_device(args: argparse.Namespace, exp, mode, variant) -> int:
     if r.link:
         print("- host link: " + ", ".join(f"{k} {v}" for k, v in r.link.items()))
     print(r.timing["text"], end="")
+    if live is not None:
+        print(f"- {live[0].summary()}")
+        if live[0].png is None and not _headless():
+            import matplotlib.pyplot as plt
+
+            print("(close the live view's window to exit)", flush=True)
+            plt.show()
     return 0 if r.completed else 1
+
+
+def _headless() -> bool:
+    from .live import headless
+
+    return headless()
+
+
+def _live_view(args: argparse.Namespace, label: str, kwargs: dict, progress):
+    """``--live``: the view and the telemetry callback feeding it (and the progress lines); without a
+    display each frame goes to ``OUT/live.png``."""
+    if not args.live:
+        return None
+    from .live import LiveView
+
+    png = None
+    if _headless():
+        os.makedirs(args.out, exist_ok=True)
+        png = os.path.join(args.out, "live.png")
+        print(f"live view: no display (matplotlib backend is headless): each frame is written to {png}", flush=True)
+    view = LiveView(dt=float(kwargs.get("dt", 1e-3)), png=png, title=label)
+
+    def telemetry(block):
+        if progress is not None:
+            progress(block)
+        view.update(block)
+
+    return view, telemetry
 
 
 def _device(args: argparse.Namespace, cfg, **options):
@@ -263,6 +302,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     exp, mode, variant = E.resolve(args.experiment, args.mode, args.variant)
     if args.device or args.device_config:
         return _cmd_run_device(args, exp, mode, variant)
+    if args.live:
+        raise VsseaError("--live shows a device run: give --device ADDR|sim (or --device-config FILE)")
     run = E.run(exp.name, mode, variant, config=_config(args.config), **_settings(args.set))
     # Under OUT/runs/, compressed, never over an earlier run (as reproduce and the device path write).
     data, side = _save_run(run, os.path.join(args.out, "runs"), exp.label(mode, variant).replace("/", "_"), args)
@@ -308,10 +349,15 @@ def _cmd_experiments(args: argparse.Namespace) -> int:
         for mode, variant in exp.panels():
             p = exp.params(mode, variant)
             print(
-                f"       {exp.label(mode, variant)}: "
-                + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in p.items())
+                f"       {exp.label(mode, variant)}: " + ", ".join(_with_unit(k, v, exp.units.get(k, "")) for k, v in p.items())
             )
     return 0
+
+
+def _with_unit(key: str, value, unit: str) -> str:
+    """``stiffness=985 Nm/rad``: a parameter with its unit (none for flags, counts and ratios)."""
+    text = f"{value:g}" if isinstance(value, float) else str(value)
+    return f"{key}={text} {unit}" if unit and unit not in ("1", "bool") else f"{key}={text}"
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -706,8 +752,13 @@ def _parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_cmd_map_build)
 
     cp = sub.add_parser("config", help="actuator configurations").add_subparsers(dest="config_command", required=True)
-    s = cp.add_parser("show", help="print a configuration as TOML (default: the paper prototype)")
+    s = cp.add_parser(
+        "show",
+        help="print a configuration as TOML with each value's unit and allowed range as comments (default: the paper "
+        "prototype); a file of an older layout version is printed in the current one",
+    )
     s.add_argument("file", nargs="?", help="configuration TOML to read")
+    s.add_argument("--bare", action="store_true", help="without the comments")
     s.set_defaults(func=_cmd_config_show)
     v = cp.add_parser("validate", help="check a configuration TOML file")
     v.add_argument("file")
@@ -753,6 +804,12 @@ def _parser() -> argparse.ArgumentParser:
         "normal priority and says so)",
     )
     r.add_argument("--quiet", action="store_true", help="with --device: no progress lines")
+    r.add_argument(
+        "--live",
+        action="store_true",
+        help="with --device: plot the telemetry as it arrives (a matplotlib window; without a display, OUT/live.png); "
+        "frames are skipped for display only when drawing falls behind, the run's log keeps every row",
+    )
     r.set_defaults(func=_cmd_run)
 
     ca = sub.add_parser(
