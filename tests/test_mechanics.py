@@ -1,5 +1,7 @@
 """The VSAM model and its torque maps from Python."""
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -127,3 +129,20 @@ def test_validity_reasons(vsam, config):
     assert vsam.ldm(lo, 0.3).reason == "bending stress above yield"
     short = config.replace({"leaf.length": 0.0905})
     assert vssea.Vsam(short).ldm(hi, 0.43).reason == "roller off the leaf end"
+
+
+def test_one_point_lookups_take_floats_and_equal_the_array_path(torque_map):
+    (x0, x1, _, qmax, _) = torque_map._raw.grid
+    points = [(0.5 * (x0 + x1), 0.01), (x0, -0.02), (x1 + 1.0, 0.5 * qmax), (0.5 * (x0 + x1), 2.0 * qmax)]
+    points += [(math.nan, 0.01), (0.5 * (x0 + x1), math.inf)]
+    for x, q in points:
+        one = torque_map.lookup(x, q)
+        arr = torque_map.lookup(np.array([x]), np.array([q]))
+        for name in ("torque", "stiffness", "motor2_torque"):
+            a, b = getattr(one, name), getattr(arr, name)[0]
+            assert type(a) is float
+            assert np.array_equal(np.float64(a), b, equal_nan=True), (x, q, name)
+        assert one.n_outside == arr.n_outside, (x, q)
+        assert np.array_equal(torque_map.torque(x, q), arr.torque[0], equal_nan=True)
+        assert np.array_equal(torque_map.stiffness(x, q), arr.stiffness[0], equal_nan=True)
+        assert np.array_equal(torque_map.motor2_torque(x, q), arr.motor2_torque[0], equal_nan=True)

@@ -204,21 +204,33 @@ class TorqueMap:
 
     def lookup(self, x_r, q) -> Lookup:
         """Torque, stiffness and motor-2 torque at ``(x_r, q)``, with the out-of-grid count."""
+        if type(x_r) is float and type(q) is float:
+            # One point: floats cross as floats (no arrays built; ~1 us from Python).
+            t, k, m, inside = self._raw.lookup_point(x_r, q)
+            return Lookup(t, k, m, 0 if inside else 1)
         shape, scalar, (x, qq) = flat(x_r, q, names=("x_r", "q"), error=_core.MapError)
         t, k, m, outside = self._raw.lookup(x, qq)
         return Lookup(shaped(t, shape, scalar), shaped(k, shape, scalar), shaped(m, shape, scalar), outside)
 
+    def _point(self, x_r, q, i: int):
+        if type(x_r) is float and type(q) is float:
+            return self._raw.lookup_point(x_r, q)[i]
+        return None
+
     def torque(self, x_r, q):
         """Spring torque, Nm."""
-        return self.lookup(x_r, q).torque
+        v = self._point(x_r, q, 0)
+        return self.lookup(x_r, q).torque if v is None else v
 
     def stiffness(self, x_r, q):
         """Stiffness d tau / dq, Nm/rad."""
-        return self.lookup(x_r, q).stiffness
+        v = self._point(x_r, q, 1)
+        return self.lookup(x_r, q).stiffness if v is None else v
 
     def motor2_torque(self, x_r, q):
         """Motor-2 hold torque, Nm."""
-        return self.lookup(x_r, q).motor2_torque
+        v = self._point(x_r, q, 2)
+        return self.lookup(x_r, q).motor2_torque if v is None else v
 
     def energy(self, x_r, q):
         """Elastic energy stored in the leaves, J."""

@@ -81,6 +81,26 @@ fn bench(c: &mut Criterion) {
             ))
         })
     });
+    // A one-point batch lookup (what a binding's array call does): the previous way asked the
+    // OS for its threads on every call; `lookup_par` asks once per process. Same run, same point.
+    let (mut t1, mut k1, mut m1) = ([0.0], [0.0], [0.0]);
+    let (x1, q1) = ([lo + 0.5 * (hi - lo)], [0.1]);
+    c.bench_function(
+        "map/one-point batch, threads asked per call (before)",
+        |b| {
+            b.iter(|| {
+                let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+                black_box(cores.min(black_box(x1.len()) >> 16).max(1));
+                black_box(view.lookup_into(black_box(&x1), &q1, &mut t1, &mut k1, &mut m1))
+            })
+        },
+    );
+    c.bench_function(
+        "map/one-point batch, lookup_par (threads asked once)",
+        |b| {
+            b.iter(|| black_box(view.lookup_par(black_box(&x1), &q1, &mut t1, &mut k1, &mut m1, 0)))
+        },
+    );
     // What the motor-1 side needs: torque and stiffness only (no axial-force polynomial).
     c.bench_function("map/lookup torque+stiffness", |b| {
         b.iter(|| {

@@ -253,6 +253,15 @@ pub enum MapError {
     },
     /// The configuration the map would be built from is invalid.
     Config(ConfigError),
+    /// A batch's array `name` has `len` values where the first array has `expected`.
+    LengthMismatch {
+        /// The array whose length differs.
+        name: &'static str,
+        /// Its length.
+        len: usize,
+        /// The length of the first array.
+        expected: usize,
+    },
     /// The configuration stored in a map file is invalid (the file is damaged or was edited).
     EmbeddedConfig(ConfigError),
     /// A table value of a map file is outside what a built map can hold (`table[index]`).
@@ -307,6 +316,14 @@ impl fmt::Display for MapError {
                 write!(f, "{name} = {} is outside the allowed range {range}", Num(value))
             }
             MapError::Config(e) => write!(f, "invalid configuration: {e}"),
+            MapError::LengthMismatch {
+                name,
+                len,
+                expected,
+            } => write!(
+                f,
+                "{name} has {len} values, x_r has {expected}: the arrays must have the same length"
+            ),
             MapError::EmbeddedConfig(e) => {
                 write!(f, "the configuration stored in the torque map file is invalid: {e}")
             }

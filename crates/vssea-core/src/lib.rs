@@ -39,6 +39,8 @@ pub mod map;
 pub mod mechanism;
 #[cfg(feature = "std")]
 pub mod overlay;
+#[cfg(feature = "std")]
+pub mod par;
 pub mod plant;
 pub mod realtime;
 pub mod sim;

@@ -653,40 +653,20 @@ impl TorqueMap {
         let n = x.len();
         let (mut t, mut k, mut m) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         let v = self.0.view();
-        // Large batches are split into contiguous chunks over the available cores (scoped
-        // threads, GIL released). Each point is a pure function of its own inputs, so the
-        // result is bit-identical to the serial path whatever the split (and `outside` is a
-        // sum of counts).
-        const MIN_PER_THREAD: usize = 1 << 16;
-        let outside = py.detach(|| {
-            let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
-            let threads = cores.min(n / MIN_PER_THREAD).max(1);
-            if threads == 1 {
-                return v.lookup_into(x, q, &mut t, &mut k, &mut m);
-            }
-            let chunk = n.div_ceil(threads);
-            std::thread::scope(|s| {
-                let parts = x
-                    .chunks(chunk)
-                    .zip(q.chunks(chunk))
-                    .zip(t.chunks_mut(chunk))
-                    .zip(k.chunks_mut(chunk))
-                    .zip(m.chunks_mut(chunk));
-                let handles: Vec<_> = parts
-                    .map(|((((x, q), t), k), m)| s.spawn(move || v.lookup_into(x, q, t, k, m)))
-                    .collect();
-                handles
-                    .into_iter()
-                    .map(|h| h.join().expect("lookup worker panicked"))
-                    .sum::<usize>()
-            })
-        });
+        // The core splits large batches over the machine's threads (asked once per process).
+        let outside = py.detach(|| v.lookup_par(x, q, &mut t, &mut k, &mut m, 0))?;
         Ok((
             PyArray1::from_vec(py, t),
             PyArray1::from_vec(py, k),
             PyArray1::from_vec(py, m),
             outside,
         ))
+    }
+
+    /// `(torque, stiffness, motor2_torque, in_range)` at one point: floats in, floats out.
+    fn lookup_point(&self, x_r: f64, q: f64) -> (f64, f64, f64, bool) {
+        let l = self.0.lookup(x_r, q);
+        (l.torque, l.stiffness, l.motor2_torque, l.in_range)
     }
 
     /// Stored spring energy, J.

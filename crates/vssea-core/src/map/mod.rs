@@ -24,9 +24,11 @@
 pub mod io;
 
 #[cfg(feature = "alloc")]
-use crate::mechanism::vsam::{LdmHint, LdmPoint, Vsam};
+use crate::config::ActuatorConfig;
 #[cfg(feature = "alloc")]
-use crate::{config::ActuatorConfig, error::MapError};
+use crate::error::MapError;
+#[cfg(feature = "alloc")]
+use crate::mechanism::vsam::{LdmHint, LdmPoint, Vsam};
 #[cfg(feature = "alloc")]
 use alloc::vec::Vec;
 
@@ -1011,6 +1013,61 @@ impl<'a> MapView<'a> {
         k
     }
 
+    /// [`lookup_into`](Self::lookup_into) over up to `threads` threads (0: the machine's, asked
+    /// once per process, [`crate::par::available_threads`]): contiguous parts of at least
+    /// [`MIN_POINTS_PER_THREAD`] points each, so a small batch runs on the calling thread without
+    /// asking the OS anything. Each point is a pure function of its own inputs: the results are
+    /// bit-identical to the serial call whatever the split. Returns the number of points outside
+    /// the grid, or [`MapError::LengthMismatch`] naming the slice whose length differs from `x_r`'s.
+    #[cfg(feature = "std")]
+    pub fn lookup_par(
+        &self,
+        x_r: &[f64],
+        q: &[f64],
+        torque: &mut [f64],
+        stiffness: &mut [f64],
+        motor2: &mut [f64],
+        threads: usize,
+    ) -> Result<usize, MapError> {
+        let n = x_r.len();
+        for (name, len) in [
+            ("q", q.len()),
+            ("torque", torque.len()),
+            ("stiffness", stiffness.len()),
+            ("motor2_torque", motor2.len()),
+        ] {
+            if len != n {
+                return Err(MapError::LengthMismatch {
+                    name,
+                    len,
+                    expected: n,
+                });
+            }
+        }
+        let threads = crate::par::threads_for(n, MIN_POINTS_PER_THREAD, threads);
+        if threads == 1 {
+            return Ok(self.lookup_into(x_r, q, torque, stiffness, motor2));
+        }
+        let chunk = n.div_ceil(threads);
+        Ok(std::thread::scope(|s| {
+            let parts = x_r
+                .chunks(chunk)
+                .zip(q.chunks(chunk))
+                .zip(torque.chunks_mut(chunk))
+                .zip(stiffness.chunks_mut(chunk))
+                .zip(motor2.chunks_mut(chunk));
+            let handles: Vec<_> = parts
+                .map(|((((x, q), t), k), m)| s.spawn(move || self.lookup_into(x, q, t, k, m)))
+                .collect();
+            // A lookup never panics (bounded arithmetic on slices of checked lengths); a worker
+            // that did would re-raise here.
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+                .sum()
+        }))
+    }
+
     /// Batched [`energy`](Self::energy).
     pub fn energy_into(&self, x_r: &[f64], q: &[f64], out: &mut [f64]) {
         assert!(x_r.len() == q.len() && q.len() == out.len());
@@ -1019,6 +1076,10 @@ impl<'a> MapView<'a> {
         }
     }
 }
+
+/// The fewest points [`MapView::lookup_par`] gives a thread: below ~65k points (~2 ms of
+/// lookups) a thread's start-up and the split cost more than they save.
+pub const MIN_POINTS_PER_THREAD: usize = 1 << 16;
 
 /// The numbers of grid nodes a map may have along each axis, `[4, 4096]` (4096 x 4096 nodes
 /// are 1.6 GB of tables).
