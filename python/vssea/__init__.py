@@ -12,7 +12,7 @@ from ._core import __version__ as _core_version
 from .device import CalibrationError, DeviceConfig, DeviceConfigError
 from .mechanics import TorqueMap, Vsam
 from .results import ResultFileError, Run
-from .simulation import CHANNELS, EXPERIMENTS, ScenarioError, SimResult, Simulator, profiles
+from .simulation import CHANNELS, EXPERIMENTS, BatchResult, ScenarioError, SimResult, Simulator, batch, grid, profiles
 
 __version__ = _core_version
 
@@ -20,6 +20,7 @@ __all__ = [
     "CHANNELS",
     "EXPERIMENTS",
     "ActuatorConfig",
+    "BatchResult",
     "CalibrationError",
     "ConfigError",
     "DeviceConfig",
@@ -36,9 +37,11 @@ __all__ = [
     "Vsam",
     "VsseaError",
     "analysis",
+    "batch",
     "device",
     "elastica",
     "experiments",
+    "grid",
     "mass",
     "protocol",
     "results",

@@ -23,8 +23,11 @@ Example (Fig. 9, soft)::
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
+import os
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -39,10 +42,13 @@ __all__ = [
     "EXPERIMENTS",
     "FAULT_NAMES",
     "MODES",
+    "BatchResult",
     "ScenarioError",
     "SimResult",
     "Simulator",
+    "batch",
     "decode_faults",
+    "grid",
     "profiles",
 ]
 
@@ -122,10 +128,8 @@ class profiles:
     @staticmethod
     def samples(values) -> dict:
         """One value per control tick (value ``k`` at ``t = k dt``), the last held after the end."""
-        a = np.asarray(values, dtype=np.float64)
-        if a.ndim != 1:
-            raise ScenarioError(f"samples must be one-dimensional, got shape {a.shape}")
-        return {"kind": "samples", "values": a.tolist()}
+        a = _samples_array(values, "samples")
+        return {"kind": "samples", "values": a}
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,11 +137,12 @@ class SimResult:
     """One scenario's recording: every channel at the control rate, with the run summary."""
 
     data: np.ndarray
-    """Channel-major recording, shape ``(len(CHANNELS), ticks)``; row ``c`` is ``CHANNELS[c]``."""
+    """Channel-major recording, shape ``(len(channels), rows)``: every channel of :data:`CHANNELS`
+    at every tick unless the run chose ``channels`` / ``decimate``."""
     channels: dict[str, np.ndarray]
-    """Channel name -> its row of :attr:`data` (a view)."""
+    """Channel name -> its row of :attr:`data` (a view), in the order kept."""
     ticks: int
-    """Rows per channel (``round(duration / dt)``)."""
+    """Ticks run (``round(duration / dt)``); the rows kept are every ``decimate``-th of them."""
     fault_bits: int
     """Union of the faults of every tick (bit set)."""
     faults: tuple[str, ...]
@@ -146,6 +151,10 @@ class SimResult:
     """Plant state after the last tick: ``q_m1, w_m1, q_l, w_l, q_m2, w_m2`` (rad, rad/s; motor side)."""
     spec: dict
     """The scenario spec that was run (plain data; :meth:`Simulator.run_spec` runs it again)."""
+    metrics: dict[str, float] = None  # type: ignore[assignment]
+    """Metric name -> value, computed in the core over every tick (see :meth:`Simulator.run`)."""
+    decimate: int = 1
+    """Row ``r`` is tick ``r * decimate``."""
 
     @property
     def units(self) -> dict[str, str]:
@@ -160,7 +169,10 @@ class SimResult:
     @property
     def t(self) -> np.ndarray:
         """Time of each row, ``tick * dt``, s."""
-        return self.channels["t"]
+        if "t" in self.channels:
+            return self.channels["t"]
+        rows = self.data.shape[1]
+        return (np.arange(rows) * self.decimate).astype(np.float64) * float(self.spec.get("dt", 1e-3))
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.channels[name]
@@ -195,6 +207,82 @@ def _check_samples(spec: Mapping) -> None:
                     f"{name}: {count} samples for a run of {ticks} ticks (duration {duration} s / dt {dt} s): "
                     f"at most one sample per tick; pass the first {ticks}"
                 )
+
+
+_PROFILE_FIELDS = ("reference", "stiffness", "load", "motor1_disturbance", "motor2_disturbance")
+
+
+def _samples_array(values, name: str) -> np.ndarray:
+    """A contiguous 1-D float64 copy of ``values`` (None is refused: numpy would make it a NaN nobody passed)."""
+    raw = np.asarray(values)
+    if raw.dtype == object and any(x is None for x in raw.reshape(-1)):
+        raise ScenarioError(f"{name}: None is not a number")
+    try:
+        a = np.array(raw, dtype=np.float64, order="C")
+    except (TypeError, ValueError) as e:
+        raise ScenarioError(f"{name}: expected numbers ({e})") from None
+    if a.ndim != 1:
+        raise ScenarioError(f"{name}: samples must be one-dimensional, got shape {a.shape}")
+    return a
+
+
+def _encode_spec(spec: Mapping) -> tuple[dict, dict[str, np.ndarray]]:
+    """The spec as JSON-able data without its sample arrays, and the arrays."""
+    if not isinstance(spec, Mapping):
+        raise ScenarioError(f"a scenario spec is a mapping, got {type(spec).__name__}")
+    _check_samples(spec)
+    bare = {
+        k: ({**v, "values": []} if k in _PROFILE_FIELDS and isinstance(v, Mapping) and v.get("kind") == "samples" else v)
+        for k, v in spec.items()
+    }
+    plain = _encode(bare, "")
+    arrays = {
+        k: _samples_array(v["values"], f"{k}.values")
+        for k, v in spec.items()
+        if k in _PROFILE_FIELDS and isinstance(v, Mapping) and v.get("kind") == "samples" and "values" in v
+    }
+    return plain, arrays
+
+
+_METRIC = re.compile(r"^\s*(\w+)\s*\(\s*(\w+)\s*\)\s*$")
+
+
+def _metric(value, i: int) -> tuple[str, dict]:
+    """``(name, RecordSpec metric)`` from ``"rms(error)"`` or a dict (``channel``, ``statistic``,
+    ``start``, ``end``, ``band``, ``target``, optional ``name``)."""
+    if isinstance(value, str):
+        m = _METRIC.match(value)
+        if not m:
+            raise ScenarioError(f"metrics[{i}] = {value!r}: expected 'statistic(channel)', e.g. 'rms(error)'")
+        return value.strip(), {"statistic": m.group(1), "channel": m.group(2)}
+    if isinstance(value, Mapping):
+        d = {k: v for k, v in value.items() if k != "name"}
+        name = value.get("name") or f"{d.get('statistic')}({d.get('channel')})"
+        return str(name), d
+    raise ScenarioError(f"metrics[{i}]: expected 'statistic(channel)' or a dict, got {type(value).__name__}")
+
+
+def _record(channels, decimate, metrics) -> tuple[str | None, tuple[str, ...], list[str]]:
+    """The record JSON (None: every channel at every tick, no metrics), the channel names kept and
+    the metric names."""
+    if channels is None and decimate is None and not metrics:
+        return None, tuple(c[0] for c in CHANNELS), []
+    if isinstance(channels, str):
+        channels = [channels]
+    if isinstance(metrics, Mapping):
+        items = [(str(k), _metric(v, i)[1]) for i, (k, v) in enumerate(metrics.items())]
+    else:
+        items = [_metric(v, i) for i, v in enumerate(metrics or ())]
+    names = [n for n, _ in items]
+    if len(set(names)) != len(names):
+        raise ScenarioError(f"metrics: names must be unique, got {names}")
+    rec = {"metrics": [m for _, m in items]}
+    if channels is not None:
+        rec["channels"] = list(channels)
+    if decimate is not None:
+        rec["decimate"] = decimate
+    kept = tuple(rec["channels"]) if channels is not None else tuple(c[0] for c in CHANNELS)
+    return json.dumps(_encode(rec, "record")), kept, names
 
 
 def _encode(value, path: str):
@@ -337,6 +425,9 @@ class Simulator:
         seed: int | None = None,
         spring=None,
         sensors: Mapping | None = None,
+        channels=None,
+        decimate: int | None = None,
+        metrics=None,
         **options,
     ) -> SimResult:
         """Run a scenario of ``duration`` s with motor 1 in ``mode`` (one of :data:`MODES`).
@@ -350,6 +441,14 @@ class Simulator:
         - ``seed``: seed of the sensor noise; ``sensors``: ``velocity_cutoff`` (Hz),
           ``angle_noise`` (counts), ``current_noise`` (A), ``seed``.
         - ``spring``: overrides the simulator's spring model for this run.
+        - ``channels``, ``decimate``, ``metrics``: what the run keeps (default every channel at
+          every tick, no metrics): the channel names (:data:`CHANNELS`), every ``decimate``-th
+          tick, and metrics computed in the core over every tick, each ``"statistic(channel)"``
+          (``"rms(error)"``, ``"max_abs(tau_m)"``) or a dict with ``channel``, ``statistic``
+          (``mean``, ``rms``, ``max_abs``, ``min``, ``max``, ``first``, ``last``, ``change``,
+          ``integral``, ``settling_time``), ``start`` / ``end`` (s, the window ``start <= t < end``),
+          ``band`` / ``target`` (settling band, channel units) and ``name``; a mapping gives names.
+          A NaN sample makes its metric NaN.
         - ``options``: any other field of the scenario spec (``vssea_core::sim::spec::ScenarioSpec``):
           ``dt`` (s), ``substeps``, ``output_limit``, ``integral_limit`` (Nm), ``derivative``
           (``"on_error"``, ``"on_measurement"``), ``motor2_mode`` (``"stiffness"``, ``"roller"``,
@@ -379,29 +478,33 @@ class Simulator:
                 spring=spring,
                 sensors=sensors,
                 **options,
-            )
+            ),
+            channels=channels,
+            decimate=decimate,
+            metrics=metrics,
         )
 
-    def run_spec(self, spec: Mapping) -> SimResult:
-        """Run a scenario spec given as plain data (the JSON form of ``vssea_core::sim::spec::ScenarioSpec``)."""
-        if isinstance(spec, Mapping):
-            _check_samples(spec)
-        plain = _encode(spec, "")
-        if not isinstance(plain, dict):
-            raise ScenarioError(f"a scenario spec is a mapping, got {type(spec).__name__}")
+    def run_spec(self, spec: Mapping, *, channels=None, decimate: int | None = None, metrics=None) -> SimResult:
+        """Run a scenario spec given as plain data (the JSON form of ``vssea_core::sim::spec::ScenarioSpec``;
+        sample profiles may hold arrays, which cross as arrays); ``channels``, ``decimate`` and
+        ``metrics`` as in :meth:`run`."""
+        plain, arrays = _encode_spec(spec)
+        record, kept, names = _record(channels, decimate, metrics)
+        data, values, summary = _core.run_scenario(self.config, *self._raw_args(plain, arrays), record)
+        return _result(data, values, summary, kept, names, _with_arrays(plain, arrays), decimate)
+
+    def _raw_args(self, plain: Mapping, arrays: dict):
         needs_map = plain.get("spring", "map") == "map"
-        raw_map = self.map._raw if needs_map else None
-        data, summary = _core.run_scenario(self.config, raw_map, json.dumps(plain))
-        channels = {name: data[i] for i, (name, _, _) in enumerate(CHANNELS)}
-        return SimResult(
-            data=data,
-            channels=channels,
-            ticks=summary["ticks"],
-            fault_bits=summary["faults"],
-            faults=tuple(summary["fault_names"]),
-            final_state=summary["final_state"],
-            spec=plain,
-        )
+        return (self.map._raw if needs_map else None, json.dumps(plain), arrays or None)
+
+    def _job(self, spec: Mapping):
+        plain, arrays = _encode_spec(spec)
+        return (self.config, *self._raw_args(plain, arrays)), _with_arrays(plain, arrays)
+
+    def run_many(self, scenarios=None, *, grid: Mapping | None = None, **kwargs) -> BatchResult:
+        """Run many scenarios on this simulator at once: see :func:`batch` (``scenarios`` are
+        keyword-argument dicts of :meth:`run`; ``grid`` their product)."""
+        return batch(scenarios, grid=grid, simulator=self, **kwargs)
 
     def experiment(self, name: str, **overrides) -> SimResult:
         """Run one of the paper's experiments (:data:`EXPERIMENTS`) with the paper's gains;
@@ -412,6 +515,164 @@ class Simulator:
         """The keyword arguments of :meth:`run` for experiment ``name``, from the core's table of
         the paper's experiments (``vssea_core::sim::experiments``)."""
         return _experiment_kwargs(self, name)
+
+
+def _with_arrays(plain: dict, arrays: dict) -> dict:
+    """The spec that was run: the JSON-able spec with its sample arrays back in."""
+    return {**plain, **{k: {**plain[k], "values": a} for k, a in arrays.items()}}
+
+
+def _result(data, values, summary, kept, names, spec, decimate) -> SimResult:
+    return SimResult(
+        data=data,
+        channels={name: data[i] for i, name in enumerate(kept)},
+        ticks=summary["ticks"],
+        fault_bits=summary["faults"],
+        faults=tuple(summary["fault_names"]),
+        final_state=summary["final_state"],
+        spec=spec,
+        metrics={n: float(v) for n, v in zip(names, values, strict=True)},
+        decimate=1 if decimate is None else int(decimate),
+    )
+
+
+def grid(base: Mapping | None = None, **axes) -> list[dict]:
+    """Every combination of ``axes`` (keyword argument of :meth:`Simulator.run` -> list of values)
+    over ``base``, in row-major order (the last axis varies fastest)::
+
+        vssea.grid({"mode": "gear_position", "duration": 10.0, "reference": 1.0},
+                   gains=[(kp, 0.0, 0.5) for kp in (10, 20, 40)], seed=range(4))   # 12 scenarios
+    """
+    names = list(axes)
+    combos = itertools.product(*(list(axes[n]) for n in names))
+    return [{**(base or {}), **dict(zip(names, combo, strict=True))} for combo in combos]
+
+
+_product = grid
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """The runs of a batch, in scenario order: metrics as one array, the kept channels per run."""
+
+    scenarios: list[dict]
+    """The keyword arguments of each scenario (as given, or from the grid)."""
+    metric_names: tuple[str, ...]
+    """The metrics' names (columns of :attr:`values`)."""
+    values: np.ndarray
+    """Metrics, shape ``(len(scenarios), len(metric_names))``, computed in the core."""
+    runs: list[SimResult]
+    """Each scenario's :class:`SimResult` (its kept channels; ``metrics`` as a dict)."""
+
+    @property
+    def metrics(self) -> dict[str, np.ndarray]:
+        """Metric name -> its value for each scenario."""
+        return {n: self.values[:, i] for i, n in enumerate(self.metric_names)}
+
+    @property
+    def faults(self) -> np.ndarray:
+        """The fault bit set of each run."""
+        return np.array([r.fault_bits for r in self.runs], dtype=np.int64)
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+    def to_pandas(self):
+        """One row per scenario: the scalar arguments that vary (tuples as tuples), the metrics and
+        the fault bits (needs pandas)."""
+        import pandas as pd
+
+        keys = [k for k in dict.fromkeys(k for s in self.scenarios for k in s) if k != "simulator"]
+
+        def cell(v):
+            if isinstance(v, int | float | str | bool | np.number) or v is None:
+                return v
+            return repr(v)
+
+        cols = {k: [cell(s.get(k)) for s in self.scenarios] for k in keys}
+        varying = {k: v for k, v in cols.items() if len(set(map(repr, v))) > 1}
+        return pd.DataFrame({**varying, **self.metrics, "faults": self.faults})
+
+
+def batch(
+    scenarios=None,
+    *,
+    grid: Mapping | None = None,
+    simulator: Simulator | None = None,
+    channels=(),
+    decimate: int | None = None,
+    metrics=None,
+    threads: int = 0,
+    lanes: int = 4,
+    progress: bool = True,
+    chunk: int | None = None,
+) -> BatchResult:
+    """Run many scenarios at once in the core (``vssea_core::sim::batch``): interleaved ``lanes``
+    per thread, over ``threads`` threads (0: every core), with the GIL released. Each run equals the
+    same scenario run alone bit for bit.
+
+    - ``scenarios``: keyword-argument dicts of :meth:`Simulator.run` (a ``"simulator"`` key runs
+      that one on another :class:`Simulator`, i.e. another configuration or map; scenarios of one
+      simulator share its map), or ``grid``: ``{argument: values}`` whose product is run
+      (``grid={"base": {...}, "seed": range(8)}`` with a ``base`` entry for the fixed arguments).
+    - ``channels``, ``decimate``, ``metrics``: what each run keeps, as in :meth:`Simulator.run`;
+      by default no channels (metrics only: a 10 s run of every channel is 4.3 MB).
+    - ``progress``: a tqdm progress bar (shown on a terminal); the batch is then run in ``chunk``
+      pieces (default: about 2 % of it, at least 8 scenarios per thread).
+    """
+    if grid is not None:
+        if scenarios is not None:
+            raise ScenarioError("batch: give scenarios or a grid, not both")
+        axes = dict(grid)
+        base = axes.pop("base", None)
+        scenarios = _product(base, **axes)
+    if scenarios is None:
+        raise ScenarioError("batch: no scenarios (give a list of run arguments or a grid)")
+    scenarios = [dict(s) for s in scenarios]
+    default = simulator or Simulator()
+    record, kept, names = _record(None if channels is None else list(channels), decimate, metrics)
+    if record is None:
+        record, kept, names = _record(None, 1, [])
+    jobs, specs = [], []
+    for i, kw in enumerate(scenarios):
+        kw = dict(kw)
+        sim = kw.pop("simulator", None) or default
+        try:
+            job, spec = sim._job(sim.spec(**kw))
+        except TypeError as e:
+            raise ScenarioError(f"scenario {i} of the batch: {e}") from None
+        except ScenarioError as e:
+            raise ScenarioError(f"scenario {i} of the batch: {e}") from None
+        jobs.append(job)
+        specs.append(spec)
+    n = len(jobs)
+    per = chunk or max(8 * max(threads or (os.cpu_count() or 1), 1) * lanes // 4, -(-n // 50))
+    if not progress:
+        per = max(n, 1)
+    values = np.empty((n, len(names)))
+    runs: list[SimResult] = []
+    from tqdm.auto import tqdm
+
+    with tqdm(total=n, unit="run", disable=None if progress else True) as bar:
+        for lo in range(0, n, per):
+            part = jobs[lo : lo + per]
+            try:
+                flat, offsets, vals, summaries = _core.run_batch(part, record, threads, lanes)
+            except ScenarioError as e:
+                raise ScenarioError(_renumber(str(e), lo)) from None
+            values[lo : lo + len(part)] = vals
+            for j, summary in enumerate(summaries):
+                rows = -(-summary["ticks"] // (decimate or 1))
+                block = flat[offsets[j] : offsets[j + 1]].reshape(len(kept), rows)
+                runs.append(_result(block, vals[j], summary, kept, names, specs[lo + j], decimate))
+            bar.update(len(part))
+    return BatchResult(scenarios=scenarios, metric_names=tuple(names), values=values, runs=runs)
+
+
+def _renumber(message: str, offset: int) -> str:
+    """A chunk's "scenario i of the batch" as the index in the whole batch."""
+    m = re.match(r"scenario (\d+) of the batch: (.*)", message, re.S)
+    return f"scenario {int(m.group(1)) + offset} of the batch: {m.group(2)}" if m else message
 
 
 # ---------------------------------------------------------------------------------------------

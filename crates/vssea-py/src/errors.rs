@@ -17,6 +17,7 @@ use vssea_core::config::ConfigFileError;
 use vssea_core::fault::SetupError;
 use vssea_core::link::device::DeviceConfigError as CoreDeviceConfigError;
 use vssea_core::map::io::MapFileError;
+use vssea_core::sim::batch::BatchError;
 use vssea_core::sim::spec::SpecError;
 use vssea_core::{
     ConfigError as CoreConfigError, ElasticaError as CoreElasticaError, MapError as CoreMapError,
@@ -156,6 +157,18 @@ impl From<SetupError> for Error {
             SetupError::MapConfigMismatch => Error(MapError::new_err(e.to_string())),
             other => Error(ScenarioError::new_err(other.to_string())),
         }
+    }
+}
+
+impl From<BatchError> for Error {
+    /// The class of the scenario's own error, with the batch's words (which scenario).
+    fn from(e: BatchError) -> Self {
+        let msg = e.to_string();
+        Error(match e.error {
+            SetupError::Config(_) => ConfigError::new_err(msg),
+            SetupError::MapConfigMismatch => MapError::new_err(msg),
+            _ => ScenarioError::new_err(msg),
+        })
     }
 }
 

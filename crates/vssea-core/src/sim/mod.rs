@@ -11,21 +11,26 @@
 //! `[t_k, t_k+1]`, and the energies accumulated over `[0, t_k]`.
 
 #[cfg(feature = "std")]
+pub mod batch;
+#[cfg(feature = "std")]
 pub mod experiments;
+pub mod record;
 #[cfg(feature = "std")]
 pub mod spec;
 
 use crate::config::ActuatorConfig;
 use crate::control::profile::Profile;
 use crate::control::{
-    ActuatorController, ControlLog, ControlStep, ControllerConfig, LoopController, Mode,
-    Motor2Mode, References,
+    ActuatorController, Commands, ControlLog, ControlReport, ControlStep, ControllerConfig,
+    LoopController, Mode, Motor2Mode, References,
 };
 use crate::fault::{check, Faults, SetupError};
 use crate::map::MapView;
-use crate::plant::dynamics::{Plant, PlantOptions, State, Wall};
+use crate::plant::dynamics::{EnergyAccount, Plant, PlantOptions, Snapshot, State, Wall};
 use crate::plant::hardware::{Hardware, Reading, SimulatedHardware};
-use crate::plant::sensors::{SensorModel, SensorOptions};
+use crate::plant::sensors::{SensorModel, SensorOptions, Sensors};
+use record::Recorder;
+pub use record::{Metric, Record, Statistic};
 
 /// Initial condition: at rest.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -125,6 +130,11 @@ macro_rules! channels {
 
         /// Every recorded channel, in buffer order: `(name, unit, description)`.
         pub const CHANNELS: &[(&str, &str, &str)] = &[ $( ($name, $unit, $doc), )* ];
+
+        impl Channel {
+            /// Every channel, in buffer order.
+            pub const ALL: &'static [Channel] = &[ $( Channel::$variant, )* ];
+        }
     };
 }
 
@@ -320,108 +330,41 @@ pub(crate) fn setup<'a>(
 /// Run `scenario` on the actuator `config` and write every channel into `out`
 /// (channel-major, `CHANNELS.len() * scenario.ticks()` values at least). `map` is required
 /// for the map spring model and must come from `config` (see [`run`] for a checked variant).
-/// Allocation-free; deterministic.
+/// Allocation-free; deterministic. [`run_record`] with [`Record::ALL`].
 pub fn run_into(
     config: &ActuatorConfig,
     map: Option<MapView<'_>>,
     scenario: &Scenario<'_>,
     out: &mut [f64],
 ) -> Result<Summary, SetupError> {
+    run_record(config, map, scenario, &Record::ALL, out, &mut [])
+}
+
+/// Run `scenario` and keep what `record` asks for: its channels every `record.decimate` ticks
+/// into `out` (channel-major, [`Record::buffer_len`] values at least) and its metrics into
+/// `metrics` (`record.metrics.len()` values at least). The run is the same whatever is kept:
+/// every kept value has the bits [`run_into`] gives it. Allocation-free; deterministic.
+pub fn run_record(
+    config: &ActuatorConfig,
+    map: Option<MapView<'_>>,
+    scenario: &Scenario<'_>,
+    record: &Record<'_>,
+    out: &mut [f64],
+    metrics: &mut [f64],
+) -> Result<Summary, SetupError> {
     let n = scenario.ticks();
-    let needed = CHANNELS.len() * n;
-    if out.len() < needed {
-        return Err(SetupError::BufferTooShort {
-            len: out.len(),
-            needed,
-        });
-    }
+    check_buffers(scenario, record, out.len(), metrics.len())?;
     let (mut hw, mut ctl) = setup(config, map, scenario)?;
-    let dt = scenario.dt;
-    let ke = [
-        config.motor1.back_emf_constant(),
-        config.motor2.back_emf_constant(),
-    ];
+    let mut rec = Recorder::new(*record, out, n, scenario.dt);
+    let ke = back_emf_constants(config);
     let mut all = Faults::NONE;
     for k in 0..n {
-        let snap = hw.plant().snapshot();
-        let energy = *hw.plant().energy();
-        let st = *hw.plant().state();
-        let s = hw.read();
-        let refs = References {
-            motor1: scenario.reference.at(k as u64, dt),
-            motor2: scenario.stiffness.at(k as u64, dt),
-        };
-        let (cmd, rep) = ctl.update(&s, &refs);
-        hw.write(&cmd);
-        let step = *hw.last_step();
-        let faults = snap.faults | step.faults | rep.faults;
-        all |= faults;
-        let row = [
-            k as f64 * dt,
-            snap.q_g,
-            snap.w_g,
-            st.q_l,
-            st.w_l,
-            st.q_m2,
-            st.w_m2,
-            snap.x_r,
-            snap.deflection,
-            snap.deflection_rate,
-            s.q_g,
-            s.q_l,
-            s.q_m2,
-            s.deflection,
-            s.w_g,
-            s.w_l,
-            s.w_m2,
-            s.deflection_rate,
-            refs.motor1.value,
-            refs.motor1.rate,
-            refs.motor2.value,
-            rep.roller_ref,
-            rep.error,
-            rep.tau_m,
-            rep.motor1.p,
-            rep.motor1.i,
-            rep.motor1.d,
-            rep.tau_m2,
-            rep.motor2.p,
-            rep.motor2.i,
-            rep.motor2.d,
-            cmd.i_m1,
-            step.currents[0],
-            step.mean_currents[0],
-            cmd.i_m2,
-            step.currents[1],
-            step.mean_currents[1],
-            st.w_m1 * ke[0],
-            st.w_m2 * ke[1],
-            s.i_m1,
-            s.i_m2,
-            snap.spring.torque,
-            snap.spring.stiffness,
-            snap.stiffness_zero,
-            snap.spring.axial_force,
-            snap.motor2_hold_torque,
-            hw.last_load(),
-            hw.last_disturbances()[0],
-            hw.last_disturbances()[1],
-            snap.wall_torque,
-            snap.stop_torque,
-            snap.kinetic_energy,
-            snap.spring.energy,
-            snap.contact_energy,
-            energy.motor1_mechanical,
-            energy.motor1_electrical,
-            energy.motor2_mechanical,
-            energy.motor2_electrical,
-            energy.load,
-            faults.0 as f64,
-        ];
-        for (c, v) in row.iter().enumerate() {
-            out[c * n + k] = *v;
-        }
+        let t = pre_tick(&mut hw, &mut ctl, scenario, k);
+        hw.write(&t.cmd);
+        let row = tick_row(&t, &hw, k, scenario.dt, ke, &mut all);
+        rec.push(k, &row);
     }
+    rec.finish(metrics);
     Ok(Summary {
         ticks: n,
         faults: all,
@@ -429,8 +372,173 @@ pub fn run_into(
     })
 }
 
+/// The record's validation and the buffers' lengths (before any set-up).
+pub(crate) fn check_buffers(
+    scenario: &Scenario<'_>,
+    record: &Record<'_>,
+    out: usize,
+    metrics: usize,
+) -> Result<(), SetupError> {
+    let n = scenario.ticks();
+    record.validate(n, scenario.dt)?;
+    for (len, needed) in [(out, record.buffer_len(n)), (metrics, record.metrics.len())] {
+        if len < needed {
+            return Err(SetupError::BufferTooShort { len, needed });
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn back_emf_constants(config: &ActuatorConfig) -> [f64; 2] {
+    [
+        config.motor1.back_emf_constant(),
+        config.motor2.back_emf_constant(),
+    ]
+}
+
+/// What a tick knows before the plant moves: the state and its snapshot at `t_k`, the sensors,
+/// the references and the controller's commands.
+pub(crate) struct PreTick {
+    snap: Snapshot,
+    energy: EnergyAccount,
+    st: State,
+    s: Sensors,
+    refs: References,
+    pub(crate) cmd: Commands,
+    rep: ControlReport,
+}
+
+/// Tick `k` up to the commands: snapshot, read, references, the controller's update.
+#[inline]
+pub(crate) fn pre_tick(
+    hw: &mut SimulatedHardware<'_>,
+    ctl: &mut ActuatorController<'_>,
+    scenario: &Scenario<'_>,
+    k: usize,
+) -> PreTick {
+    let snap = hw.plant().snapshot();
+    let energy = *hw.plant().energy();
+    let st = *hw.plant().state();
+    let s = hw.read();
+    let dt = scenario.dt;
+    let refs = References {
+        motor1: scenario.reference.at(k as u64, dt),
+        motor2: scenario.stiffness.at(k as u64, dt),
+    };
+    let (cmd, rep) = ctl.update(&s, &refs);
+    PreTick {
+        snap,
+        energy,
+        st,
+        s,
+        refs,
+        cmd,
+        rep,
+    }
+}
+
+/// Every channel of tick `k` after the plant's step (in [`CHANNELS`] order); adds the tick's
+/// faults to `all`.
+#[inline]
+pub(crate) fn tick_row(
+    t: &PreTick,
+    hw: &SimulatedHardware<'_>,
+    k: usize,
+    dt: f64,
+    ke: [f64; 2],
+    all: &mut Faults,
+) -> [f64; CHANNELS.len()] {
+    let PreTick {
+        snap,
+        energy,
+        st,
+        s,
+        refs,
+        cmd,
+        rep,
+    } = t;
+    let step = *hw.last_step();
+    let faults = snap.faults | step.faults | rep.faults;
+    *all |= faults;
+    [
+        k as f64 * dt,
+        snap.q_g,
+        snap.w_g,
+        st.q_l,
+        st.w_l,
+        st.q_m2,
+        st.w_m2,
+        snap.x_r,
+        snap.deflection,
+        snap.deflection_rate,
+        s.q_g,
+        s.q_l,
+        s.q_m2,
+        s.deflection,
+        s.w_g,
+        s.w_l,
+        s.w_m2,
+        s.deflection_rate,
+        refs.motor1.value,
+        refs.motor1.rate,
+        refs.motor2.value,
+        rep.roller_ref,
+        rep.error,
+        rep.tau_m,
+        rep.motor1.p,
+        rep.motor1.i,
+        rep.motor1.d,
+        rep.tau_m2,
+        rep.motor2.p,
+        rep.motor2.i,
+        rep.motor2.d,
+        cmd.i_m1,
+        step.currents[0],
+        step.mean_currents[0],
+        cmd.i_m2,
+        step.currents[1],
+        step.mean_currents[1],
+        st.w_m1 * ke[0],
+        st.w_m2 * ke[1],
+        s.i_m1,
+        s.i_m2,
+        snap.spring.torque,
+        snap.spring.stiffness,
+        snap.stiffness_zero,
+        snap.spring.axial_force,
+        snap.motor2_hold_torque,
+        hw.last_load(),
+        hw.last_disturbances()[0],
+        hw.last_disturbances()[1],
+        snap.wall_torque,
+        snap.stop_torque,
+        snap.kinetic_energy,
+        snap.spring.energy,
+        snap.contact_energy,
+        energy.motor1_mechanical,
+        energy.motor1_electrical,
+        energy.motor2_mechanical,
+        energy.motor2_electrical,
+        energy.load,
+        faults.0 as f64,
+    ]
+}
+
 // The row above must list every channel once, in order.
 const _: () = assert!(CHANNELS.len() == Channel::FaultBits as usize + 1);
+
+impl Channel {
+    /// The channel called `name` (see [`CHANNELS`]).
+    pub fn from_name(name: &str) -> Option<Channel> {
+        let i = CHANNELS.iter().position(|c| c.0 == name)?;
+        Some(Channel::ALL[i])
+    }
+
+    /// Its name in [`CHANNELS`].
+    pub fn name(self) -> &'static str {
+        CHANNELS[self as usize].0
+    }
+}
 
 /// A scenario's controller and references as a [`LoopController`]: what the run manager
 /// hosts to run a scenario on a backend (the plant, load, wall and initial state are the

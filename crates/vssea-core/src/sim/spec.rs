@@ -30,7 +30,7 @@ use crate::control::profile::Profile;
 use crate::control::{Derivative, Mode, Motor2Mode, PidConfig, PidGains};
 use crate::fault::{Faults, SetupError};
 use crate::plant::dynamics::{CurrentLimit, MotorModel, SpringModel, Wall, WallSide};
-use crate::sim::{Initial, Scenario};
+use crate::sim::{Channel, Initial, Metric, Scenario, Statistic, CHANNELS};
 use core::fmt;
 use serde::de::{self, Deserializer, Visitor};
 use serde::Deserialize;
@@ -625,6 +625,40 @@ impl ScenarioSpec {
         })
     }
 
+    /// The profile fields that take samples, in the spec's order.
+    pub const PROFILE_FIELDS: [&'static str; 5] = [
+        "reference",
+        "stiffness",
+        "load",
+        "motor1_disturbance",
+        "motor2_disturbance",
+    ];
+
+    /// Set the profile `field` (one of [`PROFILE_FIELDS`](Self::PROFILE_FIELDS)) to `values`,
+    /// one per tick: how an array crosses from a caller that holds it as an array (a 10k-sample
+    /// reference as JSON text costs more than the run). The values are checked with the rest
+    /// of the scenario when it is set up.
+    pub fn set_samples(&mut self, field: &str, values: Vec<f64>) -> Result<(), SpecError> {
+        let slot = match field {
+            "reference" => &mut self.reference,
+            "stiffness" => &mut self.stiffness,
+            "load" => &mut self.load,
+            "motor1_disturbance" => &mut self.motor1_disturbance,
+            "motor2_disturbance" => &mut self.motor2_disturbance,
+            _ => {
+                return Err(SpecError {
+                    path: field.into(),
+                    message: std::format!(
+                        "not a profile field (samples go to one of: {})",
+                        Self::PROFILE_FIELDS.join(", ")
+                    ),
+                })
+            }
+        };
+        *slot = Some(ProfileSpec::Samples { values });
+        Ok(())
+    }
+
     /// Whether the spring model is the torque map (and so needs one).
     pub fn needs_map(&self) -> bool {
         matches!(self.spring.unwrap_or(SpringSpec::Map), SpringSpec::Map)
@@ -725,6 +759,120 @@ impl ScenarioSpec {
             });
         }
         Ok(sc)
+    }
+}
+
+/// What a run keeps, as plain data (the JSON form of a [`Record`]): channel names, the
+/// decimation and the metrics. Omitted fields: every channel, every tick, no metrics.
+///
+/// ```
+/// # use vssea_core::sim::spec::RecordSpec;
+/// let r = RecordSpec::from_json(r#"{"channels": ["error"], "decimate": 10,
+///     "metrics": [{"channel": "error", "statistic": "rms", "start": 1.0},
+///                 {"channel": "error", "statistic": "settling_time", "band": 0.01}]}"#).unwrap();
+/// let (channels, metrics) = r.resolve().unwrap();
+/// assert_eq!((channels.len(), metrics.len()), (1, 2));
+/// ```
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordSpec {
+    /// Channel names of [`CHANNELS`](crate::sim::CHANNELS), in buffer order (default: all).
+    #[serde(default)]
+    pub channels: Option<Vec<std::string::String>>,
+    /// Keep every `decimate`-th tick (default 1).
+    #[serde(default)]
+    pub decimate: Option<usize>,
+    /// Metrics computed while the run runs.
+    #[serde(default)]
+    pub metrics: Vec<MetricSpec>,
+}
+
+/// One metric of a [`RecordSpec`] ([`Metric`]).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetricSpec {
+    /// Channel name.
+    pub channel: std::string::String,
+    /// Statistic name ([`Statistic::NAMES`]).
+    pub statistic: std::string::String,
+    /// Window start, s (default 0).
+    #[serde(default, deserialize_with = "num")]
+    pub start: f64,
+    /// Window end, s (default `"inf"`: the end of the run).
+    #[serde(default = "infinity", deserialize_with = "num")]
+    pub end: f64,
+    /// Settling band half-width, channel units (`settling_time` only; default 0).
+    #[serde(default, deserialize_with = "num")]
+    pub band: f64,
+    /// Settling target, channel units (`settling_time` only; default 0).
+    #[serde(default, deserialize_with = "num")]
+    pub target: f64,
+}
+
+impl RecordSpec {
+    /// Parse a record from JSON text; errors name the field by its path.
+    pub fn from_json(text: &str) -> Result<Self, SpecError> {
+        let de = &mut serde_json::Deserializer::from_str(text);
+        serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = std::format!("{}", e.path());
+            let inner = e.into_inner();
+            let full = std::format!("{inner}");
+            let suffix = std::format!(" at line {} column {}", inner.line(), inner.column());
+            let message = full.strip_suffix(&suffix).unwrap_or(&full).into();
+            SpecError { path, message }
+        })
+    }
+
+    /// The decimation (default 1).
+    pub fn decimate(&self) -> usize {
+        self.decimate.unwrap_or(1)
+    }
+
+    /// The channels and metrics by value; an unknown name is an error naming its place
+    /// (`channels[2]`, `metrics[0].statistic`) and the names allowed.
+    pub fn resolve(&self) -> Result<(Vec<Channel>, Vec<Metric>), SpecError> {
+        let channel = |name: &str, path: std::string::String| {
+            Channel::from_name(name).ok_or_else(|| SpecError {
+                path,
+                message: std::format!(
+                    "unknown channel {name:?} (one of: {})",
+                    CHANNELS.iter().map(|c| c.0).collect::<Vec<_>>().join(", ")
+                ),
+            })
+        };
+        let channels = match &self.channels {
+            None => Channel::ALL.to_vec(),
+            Some(names) => names
+                .iter()
+                .enumerate()
+                .map(|(i, n)| channel(n, std::format!("channels[{i}]")))
+                .collect::<Result<_, _>>()?,
+        };
+        let metrics = self
+            .metrics
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                let c = channel(&m.channel, std::format!("metrics[{i}].channel"))?;
+                let s = Statistic::from_name(&m.statistic, m.band, m.target).ok_or_else(|| {
+                    SpecError {
+                        path: std::format!("metrics[{i}].statistic"),
+                        message: std::format!(
+                            "unknown statistic {:?} (one of: {})",
+                            m.statistic,
+                            Statistic::NAMES
+                        ),
+                    }
+                })?;
+                Ok(Metric {
+                    channel: c,
+                    statistic: s,
+                    start: m.start,
+                    end: m.end,
+                })
+            })
+            .collect::<Result<_, SpecError>>()?;
+        Ok((channels, metrics))
     }
 }
 
