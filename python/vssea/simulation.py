@@ -479,9 +479,8 @@ class Simulator:
                 sensors=sensors,
                 **options,
             ),
-            channels=channels,
-            decimate=decimate,
-            metrics=metrics,
+            # Only when asked: a subclass's run_spec (a device run) may keep every channel only.
+            **{k: v for k, v in (("channels", channels), ("decimate", decimate), ("metrics", metrics)) if v is not None},
         )
 
     def run_spec(self, spec: Mapping, *, channels=None, decimate: int | None = None, metrics=None) -> SimResult:
