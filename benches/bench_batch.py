@@ -71,9 +71,11 @@ def main() -> None:
         15 if q else 31,
         2000,
     )
+    c = dict(CPU)
     for k, v in t.items():
-        print(f"   {k:24s} {v * 1e6:8.2f}")
-    print(f"   ratio array / float path: {t['array path (before)'] / t['float path']:.1f}x")
+        print(f"   {k:24s} {v * 1e6:8.2f} wall {c[k] * 1e6:8.2f} CPU")
+    print(f"   ratio array / float path: {t['array path (before)'] / t['float path']:.1f}x wall, "
+          f"{c['array path (before)'] / c['float path']:.1f}x CPU")  # fmt: skip
 
     print("2. 10 s closed loop with a 10,000-sample reference (ms per run)")
     n = 10_000
@@ -97,10 +99,12 @@ def main() -> None:
         },
         5 if q else 9,
     )
+    c = dict(CPU)
     for k, v in t.items():
-        print(f"   {k:30s} {v * 1e3:8.2f}")
-    print(f"   ratio before / array: {t['JSON samples (before)'] / t['array samples']:.2f}x")
-    print(f"3. every channel / metrics only: {t['array samples'] / t['array samples, metrics only']:.2f}x")
+        print(f"   {k:30s} {v * 1e3:8.2f} wall {c[k] * 1e3:8.2f} CPU")
+    before, arr, only = "JSON samples (before)", "array samples", "array samples, metrics only"
+    print(f"   ratio before / array: {t[before] / t[arr]:.2f}x wall, {c[before] / c[arr]:.2f}x CPU")
+    print(f"3. every channel / metrics only: {t[arr] / t[only]:.2f}x wall, {c[arr] / c[only]:.2f}x CPU")
 
     print("4. batches of 10 s closed-loop runs, metrics only")
     nb = 8 if q else 16
@@ -144,7 +148,9 @@ def main() -> None:
     best1 = min(t["batch 1 thread x 4 lanes"], t["batch 1 thread x 1 lane"])
     best2 = min(t["batch 2 threads x 4 lanes"], t["batch 2 threads x 1 lane"])
     print(f"   2 threads / 1 thread: {best1 / best2:.2f}x wall (needs 2 idle cores to show the scaling)")
-    print(f"   10,000 10 s runs to metrics: {best2 / nb * 10_000:.1f} s (extrapolated from {nb} runs on 2 threads)")
+    print(f"   10,000 10 s runs to metrics: {best2 / nb * 10_000:.1f} s wall (extrapolated from {nb} runs on 2 threads)")
+    cpu = min(c["batch 2 threads x 4 lanes"], c["batch 2 threads x 1 lane"]) / nb
+    print(f"   10,000 10 s runs to metrics on 2 idle cores: {cpu * 10_000 / 2:.1f} s (extrapolated from the CPU time per run)")
 
 
 if __name__ == "__main__":
