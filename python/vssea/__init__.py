@@ -13,7 +13,7 @@ from .device import CalibrationError, DeviceConfig, DeviceConfigError
 from .identification import Identification, IdentificationError, identify
 from .mechanics import TorqueMap, Vsam
 from .results import ResultFileError, Run
-from .simulation import CHANNELS, EXPERIMENTS, ScenarioError, SimResult, Simulator, profiles
+from .simulation import CHANNELS, EXPERIMENTS, BatchResult, ScenarioError, SimResult, Simulator, batch, grid, profiles
 
 __version__ = _core_version
 
@@ -21,6 +21,7 @@ __all__ = [
     "CHANNELS",
     "EXPERIMENTS",
     "ActuatorConfig",
+    "BatchResult",
     "CalibrationError",
     "ConfigError",
     "DeviceConfig",
@@ -39,10 +40,12 @@ __all__ = [
     "Vsam",
     "VsseaError",
     "analysis",
+    "batch",
     "design",
     "device",
     "elastica",
     "experiments",
+    "grid",
     "identification",
     "identify",
     "mass",

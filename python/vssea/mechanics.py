@@ -357,9 +357,20 @@ class TorqueMap:
         """Torque, stiffness and motor-2 torque at ``(x_r, q)`` (m, rad), with the count of points
         outside the grid (see :class:`TorqueMap` for arrays and out-of-grid points). Large
         batches are split over the cores with the GIL released; the result is the same bits."""
+        if type(x_r) is float and type(q) is float:
+            # One point: floats cross as floats (no arrays built; ~1 us from Python).
+            t, k, m, inside = self._raw.lookup_point(x_r, q)
+            return Lookup(t, k, m, 0 if inside else 1)
         shape, scalar, (x, qq) = flat(x_r, q, names=("x_r", "q"), error=_core.MapError)
         t, k, m, outside = self._raw.lookup(x, qq)
         return Lookup(shaped(t, shape, scalar), shaped(k, shape, scalar), shaped(m, shape, scalar), outside)
+
+    def _point(self, x_r: ArrayLike, q: ArrayLike, i: int) -> float | None:
+        """One channel at one point when both arguments are Python floats (the float binding: no
+        arrays built); ``None`` otherwise."""
+        if type(x_r) is float and type(q) is float:
+            return float(self._raw.lookup_point(x_r, q)[i])
+        return None
 
     @overload
     def torque(self, x_r: float, q: float) -> float: ...
@@ -367,7 +378,8 @@ class TorqueMap:
     def torque(self, x_r: ArrayLike, q: ArrayLike) -> FloatArray: ...
     def torque(self, x_r: ArrayLike, q: ArrayLike) -> float | FloatArray:
         """Spring torque ``tau_s``, Nm (:meth:`lookup`'s ``torque``)."""
-        return self.lookup(x_r, q).torque  # type: ignore[return-value]
+        v = self._point(x_r, q, 0)
+        return self.lookup(x_r, q).torque if v is None else v  # type: ignore[return-value]
 
     @overload
     def stiffness(self, x_r: float, q: float) -> float: ...
@@ -375,7 +387,8 @@ class TorqueMap:
     def stiffness(self, x_r: ArrayLike, q: ArrayLike) -> FloatArray: ...
     def stiffness(self, x_r: ArrayLike, q: ArrayLike) -> float | FloatArray:
         """Stiffness ``d tau_s / dq`` of the interpolant, Nm/rad (:meth:`lookup`'s ``stiffness``)."""
-        return self.lookup(x_r, q).stiffness  # type: ignore[return-value]
+        v = self._point(x_r, q, 1)
+        return self.lookup(x_r, q).stiffness if v is None else v  # type: ignore[return-value]
 
     @overload
     def motor2_torque(self, x_r: float, q: float) -> float: ...
@@ -383,7 +396,8 @@ class TorqueMap:
     def motor2_torque(self, x_r: ArrayLike, q: ArrayLike) -> FloatArray: ...
     def motor2_torque(self, x_r: ArrayLike, q: ArrayLike) -> float | FloatArray:
         """Torque motor 2 must apply to hold the rollers, Nm (:meth:`lookup`'s ``motor2_torque``)."""
-        return self.lookup(x_r, q).motor2_torque  # type: ignore[return-value]
+        v = self._point(x_r, q, 2)
+        return self.lookup(x_r, q).motor2_torque if v is None else v  # type: ignore[return-value]
 
     @overload
     def energy(self, x_r: float, q: float) -> float: ...
