@@ -53,6 +53,7 @@ __all__ = [
     "FAULT_NAMES",
     "MAX_TICKS",
     "run_scenario",
+    "run_batch",
     "SOFT",
     "STIFF",
     "experiment_table",
@@ -185,6 +186,7 @@ class TorqueMap:
     @property
     def grid(self) -> tuple[float, float, int, float, int]: ...
     def lookup(self, x_r: _F64, q: _F64) -> tuple[_F64, _F64, _F64, int]: ...
+    def lookup_point(self, x_r: float, q: float) -> tuple[float, float, float, bool]: ...
     def energy(self, x_r: _F64, q: _F64) -> _F64: ...
     def roller_for_stiffness(self, k: _F64) -> _F64: ...
     def zero_deflection_stiffness(self, x_r: _F64) -> _F64: ...
@@ -204,7 +206,19 @@ class _ScenarioSummary(TypedDict):
     fault_names: list[str]
     final_state: dict[str, float]
 
-def run_scenario(config: ActuatorConfig, map: TorqueMap | None, spec: str) -> tuple[_F64, _ScenarioSummary]: ...
+def run_scenario(
+    config: ActuatorConfig,
+    map: TorqueMap | None,
+    spec: str,
+    samples: dict[str, _F64] | None = None,
+    record: str | None = None,
+) -> tuple[_F64, _F64, _ScenarioSummary]: ...
+def run_batch(
+    jobs: list[tuple[ActuatorConfig, TorqueMap | None, str, dict[str, _F64] | None]],
+    record: str | None = None,
+    threads: int = 0,
+    lanes: int = 4,
+) -> tuple[_F64, list[int], _F64, list[_ScenarioSummary]]: ...
 
 # ---------------------------------------------------------------------------------------------
 # The paper's experiments (crates/vssea-py/src/experiments.rs)

@@ -280,7 +280,7 @@ def _run_batch(jobs: Sequence[tuple[ActuatorConfig, str, object]], workers: int 
 
     def one(job):
         cfg, text, raw_map = job
-        data, _ = _core.run_scenario(cfg, raw_map, text)
+        data, _, _ = _core.run_scenario(cfg, raw_map, text)
         return data[rows]
 
     if workers > 1 and len(jobs) > 1:

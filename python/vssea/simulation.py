@@ -74,8 +74,8 @@ __all__ = [
 CHANNELS: tuple[tuple[str, str, str], ...] = tuple(tuple(c) for c in _core.CHANNELS)
 #: Fault names and their bits, in bit order (the ``faults`` channel holds these bit sets).
 FAULT_NAMES: tuple[tuple[str, int], ...] = tuple(tuple(f) for f in _core.FAULT_NAMES)
-#: Motor-1 modes: what the reference drives.
-MODES: tuple[str, ...] = ("off", "torque", "gear_position", "link_position", "deflection")
+#: Motor-1 modes: what the reference drives (the last, "current", replays a recorded current set-point, A).
+MODES: tuple[str, ...] = ("off", "torque", "gear_position", "link_position", "deflection", "current")
 
 _UNITS = {name: unit for name, unit, _ in CHANNELS}
 _DESCRIPTIONS = {name: doc for name, _, doc in CHANNELS}

@@ -47,13 +47,15 @@ __all__ = [
     "WallSide",
 ]
 
-Mode: TypeAlias = Literal["off", "torque", "gear_position", "link_position", "deflection"]
+Mode: TypeAlias = Literal["off", "torque", "gear_position", "link_position", "deflection", "current"]
 """What motor 1 regulates: zero current; open-loop torque (Nm at the gear output); the gear angle
-(Eq. 12), the link angle (Eq. 13) or the deflection ``q_l - q_g`` (Eq. 14), rad."""
+(Eq. 12), the link angle (Eq. 13) or the deflection ``q_l - q_g`` (Eq. 14), rad; or the motor
+current set-point itself, A (the reference sent unchanged: a replay of recorded currents)."""
 
-Motor2Mode: TypeAlias = Literal["off", "stiffness", "roller", "stiffness_at_deflection"]
+Motor2Mode: TypeAlias = Literal["off", "stiffness", "roller", "stiffness_at_deflection", "current"]
 """What motor 2 regulates: zero current; the zero-deflection stiffness (Nm/rad); the roller
-position ``x_r`` (m); the local stiffness at the measured deflection (Nm/rad)."""
+position ``x_r`` (m); the local stiffness at the measured deflection (Nm/rad); or its current
+set-point, A (a replay of recorded currents)."""
 
 Derivative: TypeAlias = Literal["on_error", "on_measurement"]
 """A PID's derivative source: ``Kd (r_dot - y_dot)`` (the paper's Eqs. 12-14) or ``-Kd y_dot``."""

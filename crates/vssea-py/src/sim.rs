@@ -83,8 +83,9 @@ fn summary_dict<'py>(py: Python<'py>, summary: &Summary) -> R<Bound<'py, PyDict>
     Ok(d)
 }
 
-/// Run the scenario `spec` (JSON) on `config`; `map` (a `TorqueMap` built from `config`) is
-/// needed for the map spring model; `samples` maps profile fields to float64 arrays (one value
+/// Run the scenario `spec` (JSON) on `config`; `map` (a `TorqueMap` built from `config`, or
+/// from a configuration with the same spring: `ActuatorConfig::same_spring`) is needed for the
+/// map spring model; `samples` maps profile fields to float64 arrays (one value
 /// per tick); `record` (JSON: `channels`, `decimate`, `metrics`) chooses what is kept.
 /// Returns `(recording, metrics, summary)`: the recording is a `(len(channels), rows)` float64
 /// array (every channel of `CHANNELS` at every tick without a record), the metrics a float64
