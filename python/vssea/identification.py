@@ -273,22 +273,22 @@ def _run_batch(jobs: Sequence[tuple[ActuatorConfig, str, object]], workers: int 
     angles ``q_g, q_l, q_m2`` as a ``(3, ticks)`` array.
 
     The one place a fit runs simulations: the residual and every Jacobian column go through here
-    as one list. Serial, or a thread pool of ``workers`` (the simulator releases the GIL). When the
-    batch runner (``Simulator.run_many`` / ``vssea.batch``) lands, this body becomes one call to it.
+    as one batch of the core's batch runner (``vssea_core::sim::batch``, the GIL released), on
+    ``workers`` threads, keeping only the three angles; each replay is bit-identical to the same
+    scenario run alone.
     """
-    rows = [_INDEX[n] for n in ("q_g", "q_l", "q_m2")]
+    if not jobs:
+        return []
+    from .simulation import _record
 
-    def one(job):
-        cfg, text, raw_map = job
-        data, _, _ = _core.run_scenario(cfg, raw_map, text)
-        return data[rows]
+    record, _, _ = _record(list(_FITTED), None, None)
+    batch_jobs = [(cfg, raw_map, text, None) for cfg, text, raw_map in jobs]
+    flat, offsets, _, _ = _core.run_batch(batch_jobs, record, threads=max(1, workers))
+    return [flat[offsets[i] : offsets[i + 1]].reshape(len(_FITTED), -1) for i in range(len(jobs))]
 
-    if workers > 1 and len(jobs) > 1:
-        from concurrent.futures import ThreadPoolExecutor
 
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            return list(pool.map(one, jobs))
-    return [one(j) for j in jobs]
+#: The channels a fit compares with the encoders' readings, in the order of the residual.
+_FITTED = ("q_g", "q_l", "q_m2")
 
 
 _INDEX = {name: i for i, (name, _, _) in enumerate(CHANNELS)}
@@ -639,7 +639,7 @@ def identify(
     - ``tolerance``: the largest relative standard uncertainty a parameter may have to count as
       identifiable (default 0.2 %: a 1 % error is then a 5-sigma event).
     - ``step``: forward-difference step in ``x`` (relative to the scale).
-    - ``workers``: threads for the replays (1: serial).
+    - ``workers``: threads the batch of replays runs on (1: one thread).
 
     Raises :class:`IdentificationError` naming what is wrong (an unknown parameter, a run without
     the needed channels or configuration, a bad bound or scale).
