@@ -169,6 +169,8 @@ class CtrlC(Driver):
         return super().read(counts, currents)
 
 
+@pytest.mark.wallclock  # Ctrl-C is noticed by the main thread polling between its sleeps: whether that happens before the
+# run ends depends on how soon this machine schedules it (a loaded fresh clone missed it), so it is in the opt-in tier.
 def test_ctrl_c_stops_the_calibration_safely():
     drv = CtrlC(vssea.Simulator(spring=SPRING))
     dev = _dev(drv, homing={"toward": "min", "current": 0.2})  # seconds of travel

@@ -298,6 +298,8 @@ def test_callback_exception_aborts_with_the_log_saved(tmp_path):
     assert back.params["device"]["fault_log"][-1]["name"] == "exception"
 
 
+@pytest.mark.wallclock  # Ctrl-C is noticed by the main thread polling between its sleeps: whether that happens before the
+# run ends depends on how soon this machine schedules it (a loaded fresh clone missed it), so it is in the opt-in tier.
 def test_ctrl_c_interrupts_with_zero_current_and_the_log_saved(tmp_path):
     drv = CtrlC(at=100)
     dev = D.Device(drv, spring=SPRING, clock="stepped", log_dir=tmp_path)

@@ -3,6 +3,7 @@ its figures (PNG, SVG, PDF by its preview) -- on small blocks, without running t
 (the end-to-end run is in test_reproduce_cli.py)."""
 
 import base64
+import os
 import subprocess
 from html.parser import HTMLParser
 
@@ -110,8 +111,13 @@ def test_verdicts_are_coloured(page):
 def test_the_run_facts_are_on_the_page(page):
     p, _, _ = page
     assert p.meta["vssea version"] == "9.9" and p.meta["run time"] == "12 s" and p.meta["generated"].startswith("2026")
-    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=report.__file__.rsplit("/", 1)[0])
-    if head.returncode == 0:
+    here = os.path.dirname(os.path.realpath(report.__file__))
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=here)
+    top = subprocess.run(["git", "rev-parse", "--show-toplevel"], capture_output=True, text=True, cwd=here)
+    # A commit is recorded only when vssea runs from its own checkout (python/vssea of the repository),
+    # not from a wheel installed in a folder that happens to lie inside one (CI's .venv in the clone).
+    from_checkout = top.returncode == 0 and os.path.realpath(os.path.join(top.stdout.strip(), "python", "vssea")) == here
+    if from_checkout:
         assert p.meta["commit"].startswith(head.stdout.strip())
     else:
         assert p.meta["commit"].startswith("not recorded")
