@@ -1,5 +1,7 @@
 import json
 import pathlib
+import signal
+import threading
 
 import pytest
 from hypothesis import HealthCheck, settings
@@ -33,3 +35,32 @@ def vsam(config):
 @pytest.fixture(scope="session")
 def torque_map(config):
     return vssea.TorqueMap.build(config)
+
+
+class CtrlC:
+    """Ctrl-C pressed from inside a run, without racing the scheduler: ``press()`` (called by a
+    driver on the run's worker thread) raises SIGINT and then waits until the main thread has
+    handled it (Python runs signal handlers only there), so the run provably goes on until the
+    interrupt is seen, on a quiet or a loaded machine alike. The handler raises KeyboardInterrupt,
+    as Python's default one does."""
+
+    def __init__(self):
+        self.handled = threading.Event()
+
+    def handler(self, signum, frame):
+        self.handled.set()
+        raise KeyboardInterrupt
+
+    def press(self):
+        signal.raise_signal(signal.SIGINT)
+        # A guard against a hang (the handler never ran), not a verdict on scheduling.
+        if not self.handled.wait(600.0):
+            raise AssertionError("the main thread never handled the Ctrl-C")
+
+
+@pytest.fixture
+def ctrl_c():
+    c = CtrlC()
+    previous = signal.signal(signal.SIGINT, c.handler)
+    yield c
+    signal.signal(signal.SIGINT, previous)

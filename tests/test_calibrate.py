@@ -11,8 +11,6 @@ enabled, watchdog latched, device fault, timeout, driver exception, a dead devic
 readings), and bad settings name the field."""
 
 import math
-import signal
-import time
 
 import numpy as np
 import pytest
@@ -158,21 +156,22 @@ def test_bad_settings_name_the_field():
 
 
 class CtrlC(Driver):
-    """Presses Ctrl-C at tick 300 (homing is under way) and then lets the run go on slowly (1 ms
-    a read) until the main thread has noticed: the stop is provably mid-procedure."""
+    """Presses Ctrl-C at tick 300 (homing is under way) through ``ctrl_c`` (the conftest fixture:
+    the read returns only once the main thread has handled it): the stop is provably
+    mid-procedure."""
+
+    def __init__(self, sim, ctrl_c):
+        super().__init__(sim)
+        self.ctrl_c = ctrl_c
 
     def read(self, counts, currents):
         if self.k == 300:
-            signal.raise_signal(signal.SIGINT)
-        if self.k >= 300:
-            time.sleep(1e-3)
+            self.ctrl_c.press()
         return super().read(counts, currents)
 
 
-@pytest.mark.wallclock  # Ctrl-C is noticed by the main thread polling between its sleeps: whether that happens before the
-# run ends depends on how soon this machine schedules it (a loaded fresh clone missed it), so it is in the opt-in tier.
-def test_ctrl_c_stops_the_calibration_safely():
-    drv = CtrlC(vssea.Simulator(spring=SPRING))
+def test_ctrl_c_stops_the_calibration_safely(ctrl_c):
+    drv = CtrlC(vssea.Simulator(spring=SPRING), ctrl_c)
     dev = _dev(drv, homing={"toward": "min", "current": 0.2})  # seconds of travel
     with pytest.raises(KeyboardInterrupt):
         dev.calibrate(out=None)

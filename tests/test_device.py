@@ -8,9 +8,7 @@ and exact under any load. Where a test needs the other thread to act while the r
 telemetry block, Ctrl-C), a gated driver waits at a tick until it has, instead of racing a
 timer. The wall-clock runs are in the opt-in tier (``-m wallclock``)."""
 
-import signal
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -262,46 +260,41 @@ def test_stream_iterates_blocks_and_stops_safely_on_break():
 
 
 class CtrlC(Recorder):
-    """A Recorder that presses Ctrl-C at tick ``at`` (unless ``press`` is False) and then lets the
-    run go on slowly (1 ms a read) until the main thread has noticed and stopped it: the stop is
-    provably mid-run."""
+    """A Recorder that presses Ctrl-C at tick ``at`` through ``ctrl_c`` (the conftest fixture:
+    the read returns only once the main thread has handled it): the stop is provably mid-run."""
 
-    def __init__(self, at=100, press=True, **kw):
+    def __init__(self, ctrl_c, at=100, **kw):
         super().__init__(**kw)
-        self.press_at, self.press = at, press
+        self.ctrl_c, self.press_at = ctrl_c, at
 
     def read(self, counts, currents):
-        if self.press and self.reads == self.press_at:
-            signal.raise_signal(signal.SIGINT)
-        if self.reads >= self.press_at:
-            time.sleep(1e-3)
+        if self.reads == self.press_at:
+            self.ctrl_c.press()
         return super().read(counts, currents)
 
 
 def test_callback_exception_aborts_with_the_log_saved(tmp_path):
-    # From tick 100 on every read takes 1 ms: the run lasts seconds, the callback (every 10 ms)
-    # provably acts while it goes on.
-    drv = CtrlC(at=100, press=False)
+    # The read of tick 100 waits until the callback has failed: it provably acts mid-run.
+    drv = Gated(at=100)
 
     def boom(block):
+        drv.gate.set()
         raise ValueError("plot window closed")
 
     dev = D.Device(drv, spring=SPRING, clock="stepped", telemetry=boom, telemetry_interval=0.01, log_dir=tmp_path)
     with pytest.raises(D.RunAborted, match="plot window closed") as e:
         _hold(dev, 5.0)
     res = e.value.result
-    assert res.summary["stop"] in ("observer", "stop_flag") and res.rows < 5000
+    assert drv.waited and res.summary["stop"] in ("observer", "stop_flag") and res.rows < 5000
     assert isinstance(e.value.__cause__, ValueError)
     assert not drv.writes[-1][1], "the last write disabled the drivers"
     back = vssea.Run.load(e.value.path)
-    assert back.rows == res.rows and back.source == "device:driver:CtrlC"
+    assert back.rows == res.rows and back.source == "device:driver:Gated"
     assert back.params["device"]["fault_log"][-1]["name"] == "exception"
 
 
-@pytest.mark.wallclock  # Ctrl-C is noticed by the main thread polling between its sleeps: whether that happens before the
-# run ends depends on how soon this machine schedules it (a loaded fresh clone missed it), so it is in the opt-in tier.
-def test_ctrl_c_interrupts_with_zero_current_and_the_log_saved(tmp_path):
-    drv = CtrlC(at=100)
+def test_ctrl_c_interrupts_with_zero_current_and_the_log_saved(tmp_path, ctrl_c):
+    drv = CtrlC(ctrl_c, at=100)
     dev = D.Device(drv, spring=SPRING, clock="stepped", log_dir=tmp_path)
     with pytest.raises(D.RunInterrupted) as e:
         _hold(dev, 100.0)

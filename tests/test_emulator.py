@@ -112,15 +112,15 @@ def test_watchdog_trips_at_its_timeout_in_periods_latches_and_resets():
     assert "14 periods" in last and "sessions 1" in last, last
 
 
-# The emulator process must notice the signal and exit within the test's 30 s: on a loaded fresh
-# clone it did not (SIGINT), a verdict on the machine's scheduling, so this is in the opt-in tier.
-@pytest.mark.wallclock
+# The emulator installs its handlers before it announces its address (which is how this test
+# learns it), so the signal is handled wherever the emulator's main thread is when it lands; the
+# generous wait is a guard against a hang, not a verdict on how soon a loaded machine schedules it.
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signals_stop_cleanly_with_counters(sig):
     with EmulatorProcess("--spring", "sdm", "--clock", "stepped") as emu, P.Link(emu.address) as link:
         link.command()
         assert link.step() is not None
-        code, out, err = emu.stop(sig)
+        code, out, err = emu.stop(sig, timeout=300)
     assert code == 0 and "Traceback" not in err, err
     last = out.strip().splitlines()[-1]
     assert "periods;" in last and "received 1" in last and "sent " in last

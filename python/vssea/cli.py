@@ -7,6 +7,7 @@ import argparse
 import os
 import sys
 import time
+from typing import Any
 
 from . import __version__
 from ._core import ActuatorConfig, VsseaError
@@ -553,7 +554,6 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     import json
     import signal
 
-    from .device import Emulator
     from .simulation import Simulator
 
     spec = None
@@ -581,39 +581,16 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         "delay": args.delay_ms * 1e-3,
         "seed": args.fault_seed,
     }
-    emu = Emulator(
-        args.addr,
-        simulator=sim,
-        experiment=args.experiment,
-        spec=spec,
-        watchdog_ms=args.watchdog_ms,
-        command_window_ms=args.command_window_ms,
-        seconds=args.seconds or None,
-        sensor_faults=faults if args.faults_on in ("sensors", "both") else None,
-        command_faults=dict(faults, seed=args.fault_seed + 1) if args.faults_on in ("commands", "both") else None,
-        encoder_offset=args.encoder_offset,
-        hold_until_enabled=args.hold,
-        realtime_priority=args.rt_priority,
-        clock=args.clock,
-        peer_timeout=args.peer_timeout,
-        session_timeout=args.session_timeout,
-        key=key,
-    )
-    print(f"vssea emulator on {emu.address} ({args.clock} clock{', authenticated' if key else ''})", flush=True)
-    # SIGTERM and Ctrl-C both end the run at a period boundary; the counters are printed.
+    # SIGTERM and Ctrl-C both end the run at a period boundary and the counters are printed. The
+    # handlers are in place before the emulator starts and announces its address, so a signal
+    # sent by anyone who has seen the address is handled, however late this thread is scheduled.
     terminated: list[int] = []
-    previous = signal.signal(signal.SIGTERM, lambda signum, frame: terminated.append(signum))
+    handlers = {s: signal.signal(s, lambda signum, frame: terminated.append(signum)) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
-        while True:
-            try:
-                if emu.wait(0.05):
-                    break
-                if terminated:
-                    emu.stop()
-            except KeyboardInterrupt:
-                emu.stop()
+        emu = _serve(args, sim, spec, key, faults, terminated)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, previous in handlers.items():
+            signal.signal(s, previous)
     r = emu.result() or {}
     stats = ", ".join(f"{k} {v}" for k, v in r.get("stats", {}).items())
     trip = r.get("watchdog_trip")
@@ -644,6 +621,36 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         print(f"vssea: error: the emulator's socket failed: {r['error']}", file=sys.stderr)
         return 1
     return 0
+
+
+def _serve(args: argparse.Namespace, sim: Any, spec: Any, key: Any, faults: dict[str, Any], terminated: list[int]) -> Any:
+    """Start the emulator of ``vssea emulate``, announce its address and serve until it ends on
+    its own or a signal lands in ``terminated``; returns the stopped emulator."""
+    from .device import Emulator
+
+    emu = Emulator(
+        args.addr,
+        simulator=sim,
+        experiment=args.experiment,
+        spec=spec,
+        watchdog_ms=args.watchdog_ms,
+        command_window_ms=args.command_window_ms,
+        seconds=args.seconds or None,
+        sensor_faults=faults if args.faults_on in ("sensors", "both") else None,
+        command_faults=dict(faults, seed=args.fault_seed + 1) if args.faults_on in ("commands", "both") else None,
+        encoder_offset=args.encoder_offset,
+        hold_until_enabled=args.hold,
+        realtime_priority=args.rt_priority,
+        clock=args.clock,
+        peer_timeout=args.peer_timeout,
+        session_timeout=args.session_timeout,
+        key=key,
+    )
+    print(f"vssea emulator on {emu.address} ({args.clock} clock{', authenticated' if key else ''})", flush=True)
+    while not emu.wait(0.05):
+        if terminated:
+            emu.stop()
+    return emu
 
 
 def _figure_args(p: argparse.ArgumentParser) -> None:
