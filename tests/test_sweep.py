@@ -201,6 +201,33 @@ def test_a_scenario_point_equals_the_run_by_hand():
     assert r.table["final"][0] != r.table["final"][1]
 
 
+def test_a_rejected_point_is_its_own_error_and_its_chunk_still_runs(monkeypatch):
+    """A chunk runs as one batch; a point the core rejects (a negative duration) is recorded as
+    that point's error, and the other points of the same chunk still equal the runs by hand."""
+    import vssea.simulation
+
+    calls = []
+    real = vssea.simulation.batch
+    monkeypatch.setattr(vssea.simulation, "batch", lambda scenarios, **kw: calls.append(len(scenarios)) or real(scenarios, **kw))
+    scenario = {"mode": "gear_position", "duration": 0.3, "reference": 0.1, "stiffness": 985.0}
+    r = vssea.sweep(
+        scenario=scenario,
+        grid={"duration": [0.3, -1.0, 0.4]},
+        metrics={"final": {"kind": "final", "channel": "q_g"}},
+        errors="record",
+        workers=1,
+        chunk_size=3,
+    )
+    assert r.table["ok"].tolist() == [True, False, True]
+    # The chunk in one batch call, again without the point the batch named as rejected; then the
+    # study's reference run (the base configuration, the scenario's defaults).
+    assert calls == [3, 2, 1]
+    assert "duration" in r.table["error"][1] and "-1" in r.table["error"][1]
+    sim = vssea.Simulator()
+    for i, duration in ((0, 0.3), (2, 0.4)):
+        assert r.table["final"][i] == sim.run("gear_position", duration, reference=0.1, stiffness=985.0)["q_g"][-1]
+
+
 def test_local_results_do_not_depend_on_threads_or_chunks():
     kw = dict(sample={"n": 12, "seed": 5, "bounds": {"leaf.thickness": (1e-3, 2e-3), "rollers.min": (0.015, 0.035)}})
     one = vssea.sweep(**kw, workers=1).table

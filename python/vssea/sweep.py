@@ -59,6 +59,7 @@ import json
 import math
 import os
 import platform
+import re
 import subprocess
 import sys
 import textwrap
@@ -208,15 +209,34 @@ def _apply_gains(kwargs: dict, gains: Mapping) -> None:
 
 
 def _simulate(sim, runs: list[dict]) -> list:
-    """Run a chunk's simulations on one simulator (one configuration): the place where the batch
-    runner takes over when it lands (one call for the chunk, only the channels the metrics need).
-    Today: one ``Simulator.run`` each (the GIL is released while it runs)."""
-    out = []
-    for kw in runs:
+    """Run a chunk's simulations on one simulator (one configuration, one map) in one call of the
+    core's batch runner (:func:`vssea.batch`, every channel kept: the metrics are computed from a
+    :class:`~vssea.results.Run`). One thread per call: the local pool and Dask spread the chunks
+    over the cores. Each result equals ``sim.run(**kw)`` bit for bit. A scenario the core rejects
+    is that point's error (the batch names it; it is run again without it); an error the batch
+    does not pin on one scenario makes the chunk run one scenario at a time, so that each point
+    still gets its own."""
+    from .simulation import batch
+
+    out: list = [None] * len(runs)
+    pending = list(range(len(runs)))
+    while pending:
         try:
-            out.append(sim.run(**kw))
+            done = batch([runs[i] for i in pending], simulator=sim, channels=None, threads=1, progress=False).runs
         except VsseaError as e:
-            out.append(e)
+            m = re.match(r"scenario (\d+) of the batch: (.*)", str(e), re.S)
+            if m is None:
+                for i in pending:
+                    try:
+                        out[i] = sim.run(**runs[i])
+                    except VsseaError as one:
+                        out[i] = one
+                break
+            out[pending.pop(int(m.group(1)))] = type(e)(m.group(2))
+            continue
+        for i, r in zip(pending, done, strict=True):
+            out[i] = r
+        break
     return out
 
 
