@@ -65,6 +65,7 @@ def cases(cfg, k: float, duration: float) -> dict:
     out = {
         "vssea_linear": ("linear", lambda: model.trajectory(model.run_vssea(cfg, k, duration, False, sim))),
         "numpy_rk4": ("linear", lambda: plain.run_rk4(p, model.Controller(cfg, k, False), lin, y_lin, ticks)),
+        "float_rk4": ("linear", lambda: plain.run_rk4_floats(p, model.Controller(cfg, k, False), lin, y_lin, ticks)),
         "solve_ivp": ("linear", lambda: plain.run_solve_ivp(p, model.Controller(cfg, k, False), lin, y_lin, ticks)),
         "vssea_map": ("map", lambda: model.trajectory(model.run_vssea(cfg, k, duration, True, sim))),
     }

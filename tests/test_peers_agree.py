@@ -1,5 +1,5 @@
 """The trajectory-agreement claims of ``benches/compare_peers.py``, on a short run: every
-peer (a numpy RK4, scipy ``solve_ivp`` between control ticks, MuJoCo's RK4 when it is installed, the
+peer (a numpy RK4, the same RK4 on plain floats, scipy ``solve_ivp`` between control ticks, MuJoCo's RK4 when it is installed, the
 map spring through MuJoCo's passive callback) drives the same plant with vssea's controller and
 follows vssea's trajectory; simple-pid on vssea's measurements gives vssea's PID output."""
 
@@ -44,6 +44,10 @@ def test_numpy_rk4_and_solve_ivp_follow_vssea_linear(setup, k):
     assert model.max_diff(a, y) < 1e-12
     y = plain.run_solve_ivp(p, model.Controller(cfg, k, False), plain.linear_spring(k), y0, r.ticks)
     assert model.max_diff(a, y) < 1e-9
+    # The plain-float RK4 does the numpy RK4's arithmetic operation for operation: the same bits.
+    y = plain.run_rk4_floats(p, model.Controller(cfg, k, False), plain.linear_spring(k), y0, r.ticks)
+    np.testing.assert_array_equal(y, plain.run_rk4(p, model.Controller(cfg, k, False), plain.linear_spring(k), y0, r.ticks))
+    assert model.max_diff(a, y) < 1e-12
     # The check can fail: a 1 % different spring in the peer shows.
     y = plain.run_rk4(p, model.Controller(cfg, k, False), plain.linear_spring(1.01 * k), y0, r.ticks)
     assert model.max_diff(a, y) > 1e-7

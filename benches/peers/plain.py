@@ -4,6 +4,8 @@ between control ticks. The controller is :class:`peers.model.Controller` (vssea'
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -71,6 +73,54 @@ def run_rk4(p: Params, ctl: Controller, spring, y0, ticks: int) -> np.ndarray:
             k4 = rhs(y + h * k3, u1, u2, tl)
             y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return out
+
+
+def run_rk4_floats(p: Params, ctl: Controller, spring, y0, ticks: int) -> np.ndarray:
+    """The same closed loop and RK4 as :func:`run_rk4`, written for CPython's speed rather than
+    for numpy: the state is six Python floats, the right-hand side inlined into the substep, the
+    parameters bound to locals (a 6-element numpy array costs more to create than to add). The
+    arithmetic is :func:`make_rhs`'s, operation for operation, so the trajectory is the same to
+    the last bit. The fastest pure-Python way this model can be written without a compiler."""
+    inv_n, eta, b_rel, b1, bl, b2, j1, jl, j2 = 1.0 / p.n, p.eta, p.b_rel, p.b1, p.bl, p.b2, p.j1, p.jl, p.j2
+    c_back, c_fwd, n = p.c_back, p.c_fwd, p.n
+    sqrt = math.sqrt
+    h = DT / SUBSTEPS
+    h2, h6 = 0.5 * h, h / 6
+
+    def f(q_m1, w_m1, q_l, w_l, q_m2, w_m2, u1, u2, tau_l):
+        q = q_l - q_m1 * inv_n
+        qd = w_l - w_m1 * inv_n
+        tau_s, f_ax = spring(eta * q_m2, q)
+        tau_c = tau_s + b_rel * qd
+        m2 = u2 - b2 * w_m2
+        if f_ax != 0.0:
+            load2 = eta * f_ax
+            s = w_m2 / sqrt(w_m2**2 + 1e-4)
+            m2 += load2 - load2 * (0.5 * (1 + s) * c_back + 0.5 * (1 - s) * c_fwd) * s
+        return w_m1, (u1 - b1 * w_m1 + tau_c * inv_n) / j1, w_l, (-tau_c - bl * w_l - tau_l) / jl, w_m2, m2 / j2
+
+    y0_, y1, y2, y3, y4, y5 = (float(v) for v in y0)
+    rows = [None] * ticks
+    for k in range(ticks):
+        rows[k] = [y0_ / n, y2, y4]
+        i1, i2 = ctl.step(k, y0_, y2, y4)
+        u1, u2, tl = p.kt1 * i1, p.kt2 * i2, load(k * DT)
+        for _ in range(SUBSTEPS):
+            a0, a1, a2, a3, a4, a5 = f(y0_, y1, y2, y3, y4, y5, u1, u2, tl)
+            e0, e1, e2, e3, e4, e5 = f(
+                y0_ + h2 * a0, y1 + h2 * a1, y2 + h2 * a2, y3 + h2 * a3, y4 + h2 * a4, y5 + h2 * a5, u1, u2, tl
+            )
+            c0, c1, c2, c3, c4, c5 = f(
+                y0_ + h2 * e0, y1 + h2 * e1, y2 + h2 * e2, y3 + h2 * e3, y4 + h2 * e4, y5 + h2 * e5, u1, u2, tl
+            )
+            d0, d1, d2, d3, d4, d5 = f(y0_ + h * c0, y1 + h * c1, y2 + h * c2, y3 + h * c3, y4 + h * c4, y5 + h * c5, u1, u2, tl)
+            y0_ = y0_ + h6 * (a0 + 2 * e0 + 2 * c0 + d0)
+            y1 = y1 + h6 * (a1 + 2 * e1 + 2 * c1 + d1)
+            y2 = y2 + h6 * (a2 + 2 * e2 + 2 * c2 + d2)
+            y3 = y3 + h6 * (a3 + 2 * e3 + 2 * c3 + d3)
+            y4 = y4 + h6 * (a4 + 2 * e4 + 2 * c4 + d4)
+            y5 = y5 + h6 * (a5 + 2 * e5 + 2 * c5 + d5)
+    return np.array(rows)
 
 
 def run_solve_ivp(p: Params, ctl: Controller, spring, y0, ticks: int, rtol=1e-10, atol=1e-12, method="RK45") -> np.ndarray:
