@@ -20,6 +20,27 @@ def test_ci_runs_the_readme_test_command():
     assert _command("test-command") in [line.strip() for line in ci]
 
 
+@pytest.mark.parametrize(
+    ("cargo", "pytest", "rc"), [("true", "true", 0), ("false", "true", 1), ("true", "false", 1), ("false", "false", 1)]
+)
+def test_a_failing_cargo_test_still_runs_pytest_under_ci_shell_options(cargo, pytest, rc):
+    """The test command as ``.ci/run`` runs it (``set -euo pipefail``): pytest runs and reports
+    whatever ``cargo test`` did, and the line fails if either failed. ``set -e`` is in force inside
+    the final subshell, so a bare ``cargo test; r=$?`` would end it before pytest."""
+    import subprocess
+
+    cmd = _command("test-command")
+    head, sep, tail = cmd.partition(" && (")
+    assert sep and "pip install" in head, cmd
+    body = "(" + tail
+    body = body.replace("cargo test --no-fail-fast", f"{cargo}").replace(
+        ".venv/bin/python -m pytest", f"echo PYTEST_RAN && {pytest}"
+    )
+    r = subprocess.run(["bash", "-c", f"set -euo pipefail\ntrue && {body}"], capture_output=True, text=True)
+    assert "PYTEST_RAN" in r.stdout, (body, r.stdout, r.stderr)
+    assert (r.returncode != 0) == bool(rc), (body, r.returncode)
+
+
 def test_main_command_runs_the_full_report():
     cmd = _command("main-command")
     assert "vssea reproduce" in cmd and "pip install ." in cmd
