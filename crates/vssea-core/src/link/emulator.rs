@@ -135,8 +135,8 @@ enum Await {
     Go,
     /// The host released its session.
     Released,
-    /// The host stayed silent for the peer timeout.
-    PeerGone,
+    /// The host stayed silent for the peer timeout, which passed at this instant.
+    PeerGone(Instant),
     /// The stop flag.
     Stopped,
 }
@@ -668,11 +668,13 @@ impl<H: Hardware> Emulator<H> {
                         self.end_session();
                         self.stepping = Stepping::Idle;
                     }
-                    Await::PeerGone => {
+                    Await::PeerGone(since) => {
                         self.stats.peer_timeouts += 1;
                         self.last_heard = None;
                         self.stepping = Stepping::FreeRun;
-                        wall_next = Instant::now();
+                        // On its own from the moment the timeout passed, not from when this
+                        // thread got to notice it.
+                        wall_next = since;
                     }
                     Await::Stopped => break,
                 },
@@ -691,21 +693,27 @@ impl<H: Hardware> Emulator<H> {
                             break;
                         }
                     }
-                    let mut buf = [0u8; 2048];
-                    while let Ok((n, from)) = self.socket.recv_from(&mut buf) {
-                        let now_ns = self.now_ns();
-                        let clock = self.receive_one(&buf[..n], from, now_ns);
-                        self.deliver_due(now_ns);
-                        if matches!(self.stepping, Stepping::Lockstep { .. }) {
-                            if let Some(Payload::Step(s)) = clock {
-                                self.early_step = Some(s);
+                    // Behind its own schedule (this thread was not run on time), the device
+                    // runs the periods that were due before it reads the link again, as it
+                    // would have run them on time: a starved thread must not let a frame
+                    // that came later overtake periods (a watchdog trip) that came first.
+                    if wall_next > Instant::now() {
+                        let mut buf = [0u8; 2048];
+                        while let Ok((n, from)) = self.socket.recv_from(&mut buf) {
+                            let now_ns = self.now_ns();
+                            let clock = self.receive_one(&buf[..n], from, now_ns);
+                            self.deliver_due(now_ns);
+                            if matches!(self.stepping, Stepping::Lockstep { .. }) {
+                                if let Some(Payload::Step(s)) = clock {
+                                    self.early_step = Some(s);
+                                }
+                                break;
                             }
-                            break;
                         }
-                    }
-                    if matches!(self.stepping, Stepping::Lockstep { .. }) {
-                        // A new host: its Step(0) (already taken, or coming) runs period 0.
-                        continue;
+                        if matches!(self.stepping, Stepping::Lockstep { .. }) {
+                            // A new host: its Step(0) (already taken, or coming) runs period 0.
+                            continue;
+                        }
                     }
                     self.sample_period();
                 }
@@ -776,7 +784,7 @@ impl<H: Hardware> Emulator<H> {
                 }
                 Err(e) if is_idle(&e) => {
                     if last_heard.elapsed() >= peer_timeout {
-                        return Ok(Await::PeerGone);
+                        return Ok(Await::PeerGone(last_heard + peer_timeout));
                     }
                     std::thread::sleep(POLL);
                 }
