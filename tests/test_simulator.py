@@ -176,9 +176,12 @@ def test_sample_profiles_cross_bit_exactly(sdm, values):
     np.testing.assert_array_equal(r["ref"], np.asarray(values))
 
 
+@pytest.mark.wallclock
 def test_the_gil_is_released(sdm):
     """While one thread runs a long scenario, another keeps running Python: the longest pause of
-    the main thread is far shorter than the Rust call."""
+    the main thread is far shorter than the Rust call. Opt-in wall-clock tier: the pauses are the
+    scheduler's as much as the GIL's, so a loaded machine can fail it without a fault in vssea
+    (the default tier keeps the deterministic half: threads give the same results)."""
     inside = {}
 
     def work():
