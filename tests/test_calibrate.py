@@ -155,6 +155,18 @@ def test_bad_settings_name_the_field():
     assert D.default_homing()["current"] == 0.5
 
 
+def test_the_homing_settings_are_the_core_s_merge():
+    """What calibrate() prints and what the core runs are one merge: the core's, over its defaults."""
+    base = D.default_homing()
+    h = vssea._core.homing_settings({"toward": "min", "current": 0.2})
+    assert h == {**base, "toward": "min", "current": 0.2}
+    assert vssea._core.homing_settings(None) == base
+    with pytest.raises(vssea.ScenarioError, match=r"homing.current = 50 is outside"):
+        vssea._core.homing_settings({"current": 50.0})
+    with pytest.raises(vssea.ScenarioError, match="homing.speed: unknown field"):
+        vssea._core.homing_settings({"speed": 1.0})
+
+
 class CtrlC(Driver):
     """Presses Ctrl-C at tick 300 (homing is under way) through ``ctrl_c`` (the conftest fixture:
     the read returns only once the main thread has handled it): the stop is provably

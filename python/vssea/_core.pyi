@@ -85,6 +85,7 @@ __all__ = [
     "default_limits",
     "default_calibration",
     "default_homing",
+    "homing_settings",
     "DeviceConfig",
 ]
 
@@ -391,6 +392,7 @@ def calibrate_device(
 def default_limits(config: ActuatorConfig, dt: float) -> dict[str, Any]: ...
 def default_calibration(config: ActuatorConfig) -> dict[str, Any]: ...
 def default_homing() -> dict[str, Any]: ...
+def homing_settings(changes: dict[str, Any] | None = None) -> dict[str, Any]: ...
 
 @final
 class DeviceConfig:

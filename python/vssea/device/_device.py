@@ -305,8 +305,7 @@ class Device(Simulator):
         say = out if out is not None else (lambda line: None)
         changes = dict(self.homing)
         changes.update(homing or {})
-        h = dict(default_homing())  # for the messages; the core merges and checks the changes
-        h.update({k: v for k, v in changes.items() if k in h})
+        h = _core.homing_settings(changes or None)  # the core's merge, checked, as the run uses it
         dt = self._period if self._period is not None else 1e-3
         world_json = map_raw = None
         if self.backend == "sim":

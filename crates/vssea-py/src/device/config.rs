@@ -36,6 +36,24 @@ fn default_homing(py: Python<'_>) -> R<Bound<'_, PyAny>> {
     super::convert::to_py(py, &HomingOptions::default())
 }
 
+/// The homing settings a calibration uses: `changes` (a dict of `homing.*` fields, or None)
+/// over the defaults, merged and checked by the core as `calibrate_device` does; errors name
+/// `homing.KEY`.
+#[pyfunction]
+#[pyo3(signature = (changes=None))]
+fn homing_settings<'py>(
+    py: Python<'py>,
+    changes: Option<&Bound<'py, PyAny>>,
+) -> R<Bound<'py, PyAny>> {
+    let h = vssea_core::overlay::overlay(
+        &HomingOptions::default(),
+        &super::convert::changes(changes, "homing")?,
+        "homing",
+    )?;
+    h.validate()?;
+    super::convert::to_py(py, &h)
+}
+
 // ---------------------------------------------------------------------------------------------
 // Device configuration (`vssea_core::link::device::DeviceConfig`)
 
@@ -361,6 +379,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(default_limits, m)?)?;
     m.add_function(wrap_pyfunction!(default_calibration, m)?)?;
     m.add_function(wrap_pyfunction!(default_homing, m)?)?;
+    m.add_function(wrap_pyfunction!(homing_settings, m)?)?;
     m.add_class::<PyDeviceConfig>()?;
     Ok(())
 }
