@@ -19,6 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib.colors import to_rgb  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 
 from vssea import ActuatorConfig  # noqa: E402
 from vssea import experiments as E  # noqa: E402
@@ -67,21 +68,23 @@ def _drawn(fig):
 
 def _legend_entries(leg):
     labels = [t.get_text() for t in leg.get_texts()]
-    handles = leg.legend_handles
-    colours = {to_rgb(h.get_color()) for h in handles if hasattr(h, "get_color")}
-    styles = {h.get_linestyle() for h in handles if hasattr(h, "get_linestyle")}
+    handles = [h for h in leg.legend_handles if isinstance(h, Line2D)]  # a line's colour and style (not a scatter's)
+    colours = {to_rgb(h.get_color()) for h in handles}
+    styles = {h.get_linestyle() for h in handles}
     return labels, colours, styles
 
 
 def check_rules(fig):
     """The rules every figure follows; returns its one legend."""
     renderer = _drawn(fig)
-    axes = [ax for ax in fig.axes if ax.get_visible()]
+    # A colourbar is its panel's scale, not a panel: the legend stays off it, the rest is the panels'.
+    colourbars = [ax for ax in fig.axes if ax.get_visible() and hasattr(ax, "_colorbar")]
+    axes = [ax for ax in fig.axes if ax.get_visible() and ax not in colourbars]
     assert all(ax.get_legend() is None for ax in axes), "a legend inside an axes"
     assert len(fig.legends) == 1, "one legend per figure"
     leg = fig.legends[0]
     box = leg.get_window_extent(renderer)
-    for ax in axes:
+    for ax in axes + colourbars:
         assert not box.overlaps(ax.get_tightbbox(renderer)), f"the legend covers {ax.get_title()!r}"
     # No twin axes: no two axes share a place on the page.
     for i, a in enumerate(axes):
@@ -243,6 +246,22 @@ def test_moving_average():
         moving_average(x, 0)
     with pytest.raises(ScenarioError, match="1-D"):
         moving_average(np.ones((2, 2)), 3)
+
+
+def test_pareto_figure_follows_the_rules():
+    """The sweep's Pareto figure (three objectives: two panels, each with the third as its colourbar)."""
+    import vssea
+
+    pareto = {"objectives": {"peak_safe_torque": "max", "mass": "min", "stiffness_max": "max"}}
+    r = vssea.sweep(grid={"leaf.thickness": [1.2e-3, 1.5e-3, 1.8e-3], "leaf.count": [6, 10]}, pareto=pareto, workers=1)
+    fig = r.plot_pareto()
+    try:
+        assert len([ax for ax in fig.axes if hasattr(ax, "_colorbar")]) == 2
+        leg = check_rules(fig)
+        assert {"infeasible", "feasible", "paper prototype"} <= {t.get_text() for t in leg.get_texts()}
+        assert [t[:3] for t in (ax.get_title() for ax in _reading_order(fig.axes[:2]))] == ["a) ", "b) "]
+    finally:
+        plt.close(fig)
 
 
 def _figure():

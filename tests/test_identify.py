@@ -3,6 +3,7 @@ perturbed parameters and encoder noise, what the built-in excitation cannot tell
 and ``vssea identify`` on the command line."""
 
 import json
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -121,15 +122,56 @@ def test_identified_config_and_report_written(runs, tmp_path):
     assert [p["name"] for p in rep["params"]] == list(MOTOR2)
 
 
+def test_identification_figure_follows_the_figure_rules(runs, tmp_path):
+    """One legend below the axes (none over data), the panels lettered a, b, c row by row, and the
+    figure written in the format and at the dpi asked for (default: PNG at 150 dpi)."""
+    import matplotlib.pyplot as plt
+    from test_figures import _reading_order, check_rules
+
+    fit = I.identify(runs[1], MOTOR2, config=BASE, channels=("meas_q_m2",))
+    fig = fit.figure()
+    try:
+        check_rules(fig)
+        shown = [ax for ax in _reading_order(fig.axes) if ax.get_visible()]
+        assert [ax.get_title()[:3] for ax in shown] == ["a) ", "b) "]  # q_m2, then the residuals
+    finally:
+        plt.close(fig)
+    png = fit.save(tmp_path, stem="a")["figure"]
+    assert png == str(tmp_path / "a.png")
+    assert struct.unpack(">II", Path(png).read_bytes()[16:24]) == (975, 1500)  # 6.5 in x 10 in at 150 dpi
+    png = fit.save(tmp_path, stem="b", dpi=72)["figure"]
+    assert struct.unpack(">II", Path(png).read_bytes()[16:24]) == (468, 720)
+    svg = fit.save(tmp_path, stem="c", fmt="svg")["figure"]
+    assert svg == str(tmp_path / "c.svg") and Path(svg).read_bytes().startswith(b"<?xml")
+
+
 def test_cli_identify_writes_the_updated_config(runs, tmp_path):
     data, side = runs[1].save(tmp_path / "m2")
     out = tmp_path / "out"
     r = subprocess.run(
-        [sys.executable, "-m", "vssea.cli", "identify", side, "--params", ",".join(MOTOR2), "--out", str(out), "--no-figure"],
+        [
+            sys.executable,
+            "-m",
+            "vssea.cli",
+            "identify",
+            side,
+            "--params",
+            ",".join(MOTOR2),
+            "--out",
+            str(out),
+            "--format",
+            "svg",
+            "--dpi",
+            "72",
+        ],
         capture_output=True,
         text=True,
     )
     assert r.returncode == 0, r.stderr
+    # --format reaches the figure: an SVG (its size in points, whatever the dpi; --dpi below).
+    assert sorted(p.name for p in out.iterdir()) == ["identified.json", "identified.svg", "identified.toml"]
+    head = (out / "identified.svg").read_text()[:2000]
+    assert head.startswith("<?xml") and 'width="468pt" height="720pt"' in head
     cfg = vssea.ActuatorConfig.from_toml(out / "identified.toml")
     for p in MOTOR2:
         assert abs(cfg[p] / TRUE[p] - 1) < 0.01, (p, cfg[p])
@@ -257,7 +299,21 @@ def test_cli_identify_experiment_records_and_fits(tmp_path):
     the prototype."""
     out = tmp_path / "exp"
     r = subprocess.run(
-        [sys.executable, "-m", "vssea.cli", "identify", "--experiment", "--duration", "1.5", "--noise", "0.3", "--out", str(out)],
+        [
+            sys.executable,
+            "-m",
+            "vssea.cli",
+            "identify",
+            "--experiment",
+            "--duration",
+            "1.5",
+            "--noise",
+            "0.3",
+            "--out",
+            str(out),
+            "--dpi",
+            "100",
+        ],
         capture_output=True,
         text=True,
     )
@@ -270,4 +326,6 @@ def test_cli_identify_experiment_records_and_fits(tmp_path):
     for p in rep["params"]:
         if p["identifiable"] and BASE[p["name"]] != 0:
             assert abs(cfg[p["name"]] / BASE[p["name"]] - 1) < 0.01, p
-    assert (out / "identified.png").stat().st_size > 10_000
+    png = (out / "identified.png").read_bytes()
+    assert len(png) > 10_000
+    assert struct.unpack(">II", png[16:24]) == (1300, 1000)  # --dpi 100: two runs, 6.5 in x 10 in each

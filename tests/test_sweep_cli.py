@@ -53,7 +53,7 @@ def test_cli_runs_a_tiny_study_end_to_end(tmp_path):
     study = tmp_path / "tiny.toml"
     study.write_text(TINY)
     out = tmp_path / "out"
-    r = run("sweep", str(study), "--out", str(out), "--workers", "2", "--no-parquet")
+    r = run("sweep", str(study), "--out", str(out), "--workers", "2", "--no-parquet", "--dpi", "72")
     assert r.returncode == 0, r.stderr
     assert "tiny: 6 points (0 failed)" in r.stdout and "Pareto front:" in r.stdout
     assert sorted(p.name for p in out.iterdir()) == ["tiny.csv", "tiny.json", "tiny_pareto.png"]
@@ -74,11 +74,17 @@ def test_cli_runs_a_tiny_study_end_to_end(tmp_path):
     import matplotlib.image as mpimg
 
     img = mpimg.imread(out / "tiny_pareto.png")
-    assert img.shape[0] > 300 and np.std(img) > 0.01
-    # A saved sweep's metadata runs its study again.
-    r2 = run("sweep", str(out / "tiny.json"), "--out", str(tmp_path / "again"), "--no-plot", "--no-parquet", "--workers", "1")
+    assert img.shape[:2] == (352, 374) and np.std(img) > 0.01  # --dpi 72: 5.2 in x 4.9 in
+    # A saved sweep's metadata runs its study again; --format svg gives its figure as SVG.
+    again = tmp_path / "again"
+    r2 = run("sweep", str(out / "tiny.json"), "--out", str(again), "--format", "svg", "--no-parquet", "--workers", "1")
     assert r2.returncode == 0, r2.stderr
-    pd.testing.assert_frame_equal(S.SweepResult.load(tmp_path / "again" / "tiny.json").table, t, check_exact=True)
+    assert sorted(p.name for p in again.iterdir()) == ["tiny.csv", "tiny.json", "tiny_pareto.svg"]
+    assert (again / "tiny_pareto.svg").read_bytes().startswith(b"<?xml")
+    r3 = run("sweep", str(out / "tiny.json"), "--out", str(tmp_path / "none"), "--no-plot", "--no-parquet", "--workers", "1")
+    assert r3.returncode == 0, r3.stderr
+    assert sorted(p.name for p in (tmp_path / "none").iterdir()) == ["tiny.csv", "tiny.json"]
+    pd.testing.assert_frame_equal(S.SweepResult.load(again / "tiny.json").table, t, check_exact=True)
 
 
 def test_yaml_study_is_the_toml_study(tmp_path):

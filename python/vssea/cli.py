@@ -414,7 +414,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         runs = [Run.load(p) for p in args.runs]
     params = args.params if args.params else I.DEFAULT_PARAMS
     fit = I.identify(runs, params, config=cfg, workers=args.workers, initial=args.initial)
-    paths = fit.save(args.out, figure=not args.no_figure)
+    paths = fit.save(args.out, figure=not args.no_figure, fmt=args.format, dpi=args.dpi)
     print(fit.summary())
     for k, v in paths.items():
         print(f"- {k}: {v}")
@@ -466,9 +466,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         front = r.pareto()
         print(f"Pareto front: {int(front.sum())} of {int(r.feasible().sum())} feasible points")
         if not args.no_plot:
-            png = os.path.join(args.out, f"{study.name}_pareto.png")
-            r.plot_pareto(png)
-            paths.append(png)
+            fig_path = os.path.join(args.out, f"{study.name}_pareto.{args.format}")
+            r.plot_pareto(fig_path, fmt=args.format, dpi=args.dpi)
+            paths.append(fig_path)
     for p in paths:
         print(f"- wrote {p}")
     return 0
@@ -892,7 +892,7 @@ def _parser() -> argparse.ArgumentParser:
         "configuration TOML, the fit report (JSON) and its figure",
         description="Replays the runs' recorded current set-points through the simulator and fits the chosen parameters "
         "to the encoder readings by least squares (docs/identification.md). Writes OUT/identified.toml, "
-        "OUT/identified.json and OUT/identified.png.",
+        "OUT/identified.json and OUT/identified.png (or .svg / .pdf with --format).",
     )
     idp.add_argument("runs", nargs="*", metavar="RUN", help="recorded runs (the .json sidecar or its base path)")
     idp.add_argument(
@@ -924,7 +924,8 @@ def _parser() -> argparse.ArgumentParser:
         help="the replay's start: the run's spec (default) or its first readings",
     )
     idp.add_argument("--workers", type=int, default=1, help="threads for the replays (default 1: serial)")
-    idp.add_argument("--no-figure", action="store_true", help="no PNG figure")
+    idp.add_argument("--no-figure", action="store_true", help="no figure")
+    _figure_args(idp)
     idp.add_argument("--device", metavar="ADDR", help="with --experiment: record on a device (HOST:PORT, or 'sim')")
     idp.add_argument("--device-config", metavar="FILE", help="with --experiment: device configuration TOML")
     _link_args(idp)
@@ -950,6 +951,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--connect-timeout", type=float, default=10.0, help="seconds to wait for the scheduler (default: 10)")
     sw.add_argument("--progress", action="store_true", help="a progress bar")
     sw.add_argument("--no-plot", action="store_true", help="no Pareto figure")
+    _figure_args(sw)
     sw.add_argument("--no-parquet", action="store_true", help="no Parquet copy of the table (written when pyarrow is installed)")
     sw.set_defaults(func=_cmd_sweep)
 

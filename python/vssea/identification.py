@@ -488,11 +488,19 @@ class Identification:
         }
 
     def figure(self):
-        """Measured against fitted traces and the residuals (counts), one column per run."""
-        import matplotlib.pyplot as plt
+        """Measured against fitted traces and the residuals (counts), one column per run; the rules of
+        :mod:`vssea._figstyle` (one legend below the axes, panels lettered a, b, c row by row)."""
+        from ._figstyle import grid, legend
 
         n = len(self.traces)
-        fig, axes = plt.subplots(4, n, figsize=(6.5 * n, 9.0), squeeze=False, sharex="col")
+        fig, axes = grid(
+            4,
+            n,
+            "Identification: encoder readings, the replay at the start values and at the fit, residuals",
+            figsize=(6.5 * n, 10.0),
+            sharex="col",
+        )
+        panels = []  # (row, column, what the axes shows), lettered in reading order below
         for j, tr in enumerate(self.traces):
             t = tr["t"]
             for i, ch in enumerate(MEASURED):
@@ -504,27 +512,35 @@ class Identification:
                 ax.plot(t, d["measured"], color="0.6", lw=2.5, label="measured")
                 ax.plot(t, d["start"], color="C3", lw=0.8, ls="--", label="start values")
                 ax.plot(t, d["fitted"], color="C0", lw=0.9, label="fitted")
-                ax.set_ylabel(f"{ch} [rad]")
-                if i == 0:
-                    ax.set_title(f"{'abcd'[j % 4]}) {tr['label']}", loc="left")
-                ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+                ax.set(xlabel="t [s]", ylabel=f"{ch} [rad]")
+                panels.append((i, j, f"{tr['label']}: {ch}"))
             ax = axes[3, j]
+            rms = []
             for k, ch in enumerate(MEASURED):
                 d = tr["channels"].get(ch)
                 if d is not None:
-                    ax.plot(
-                        t, d["residual"], lw=0.5, color=f"C{k}", label=f"{ch} (rms {np.sqrt(np.nanmean(d['residual'] ** 2)):.2f})"
-                    )
-            ax.set_ylabel("fit residual [counts]")
-            ax.set_xlabel("t [s]")
-            ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
-        fig.suptitle("Identification: encoder readings, the replay at the start values and at the fit, residuals")
-        fig.tight_layout()
+                    # Colours apart from the traces' (C0 fitted, C3 start values): one legend names both.
+                    ax.plot(t, d["residual"], lw=0.5, color=f"C{4 + k}", label=f"{ch} fit residual")
+                    rms.append(f"{ch} {np.sqrt(np.nanmean(d['residual'] ** 2)):.2f}")
+            ax.set(xlabel="t [s]", ylabel="fit residual [counts]")
+            panels.append((3, j, f"{tr['label']}: residuals (rms {', '.join(rms)} counts)"))
+        for k, (i, j, what) in enumerate(sorted(panels)):
+            axes[i, j].set_title(f"{_panel_letter(k)}) {what}", fontsize=9)
+        legend(fig)
         return fig
 
-    def save(self, out: str | os.PathLike, *, stem: str = "identified", figure: bool = True) -> dict:
+    def save(
+        self,
+        out: str | os.PathLike,
+        *,
+        stem: str = "identified",
+        figure: bool = True,
+        fmt: str = "png",
+        dpi: float | None = None,
+    ) -> dict:
         """Write ``stem.toml`` (the fitted configuration, the core's TOML), ``stem.json`` (the fit
-        report) and ``stem.png`` (the figure) into ``out``; returns the paths."""
+        report) and the figure ``stem.<fmt>`` (``fmt`` png, svg or pdf, at ``dpi``: default 150) into
+        ``out``; returns the paths."""
         out = os.fspath(out)
         os.makedirs(out, exist_ok=True)
         paths = {"config": os.path.join(out, f"{stem}.toml"), "report": os.path.join(out, f"{stem}.json")}
@@ -534,13 +550,15 @@ class Identification:
             json.dump(self.to_dict(), f, indent=1, allow_nan=False)
             f.write("\n")
         if figure:
-            import matplotlib.pyplot as plt
+            from ._figstyle import save as save_figure
 
-            fig = self.figure()
-            paths["figure"] = os.path.join(out, f"{stem}.png")
-            fig.savefig(paths["figure"], dpi=90)
-            plt.close(fig)
+            paths["figure"] = save_figure(self.figure(), os.path.join(out, stem), fmt, dpi)
         return paths
+
+
+def _panel_letter(k: int) -> str:
+    """The ``k``-th panel letter (a, b, ..., z, then z again: the figures' letters stay one character)."""
+    return "abcdefghijklmnopqrstuvwxyz"[min(k, 25)]
 
 
 # ---------------------------------------------------------------------------------------------

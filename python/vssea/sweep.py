@@ -820,9 +820,16 @@ class SweepResult:
         study = Study.from_dict(meta["study"], source=base + ".json") if "<python" not in json.dumps(meta["study"]) else None
         return cls(table, study, meta.get("reference", {}), meta)
 
-    def plot_pareto(self, path: str | os.PathLike | None = None, axes: Sequence[Sequence[str]] | None = None):
+    def plot_pareto(
+        self,
+        path: str | os.PathLike | None = None,
+        axes: Sequence[Sequence[str]] | None = None,
+        *,
+        fmt: str | None = None,
+        dpi: float | None = None,
+    ):
         """The Pareto front (:func:`plot_pareto`) of the study's objectives; saved to ``path`` if given."""
-        return plot_pareto(self, path, axes)
+        return plot_pareto(self, path, axes, fmt=fmt, dpi=dpi)
 
 
 def _param_unit(study: Study, name: str) -> str:
@@ -837,16 +844,25 @@ def _param_unit(study: Study, name: str) -> str:
     return {"duration": "s", "dt": "s"}.get(name, "")
 
 
-def plot_pareto(result: SweepResult, path: str | os.PathLike | None = None, axes: Sequence[Sequence[str]] | None = None):
+def plot_pareto(
+    result: SweepResult,
+    path: str | os.PathLike | None = None,
+    axes: Sequence[Sequence[str]] | None = None,
+    *,
+    fmt: str | None = None,
+    dpi: float | None = None,
+):
     """One panel per ``[x, y]`` pair of columns (default: the study's ``pareto.plot``, else the first
     objective against each other one): every feasible point, the Pareto front of the study's
     objectives highlighted, infeasible points faint, and the reference (the base configuration: the
-    paper's prototype by default) marked with a star. Returns the matplotlib figure."""
-    import matplotlib
+    paper's prototype by default) marked with a star; the rules of :mod:`vssea._figstyle` (one
+    legend below the axes, panels lettered a, b, c). Returns the matplotlib figure.
 
-    if path is not None:
-        matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    With ``path`` it is saved there (and closed) as ``fmt`` (png, svg or pdf; default: ``path``'s
+    extension, else png) at ``dpi`` (default 150); an extension of ``path`` that is a figure format
+    is replaced by ``fmt``'s."""
+    from ._figstyle import FORMATS, grid, legend
+    from ._figstyle import save as save_figure
 
     study = result.study
     obj = (study.pareto or {}).get("objectives") if study else None
@@ -859,10 +875,10 @@ def plot_pareto(result: SweepResult, path: str | os.PathLike | None = None, axes
     front = result.pareto()
     feas = result.feasible()
     units = result.units
-    fig, axs = plt.subplots(1, len(axes), figsize=(5.2 * len(axes), 4.4), squeeze=False)
+    fig, axs = grid(1, len(axes), "", figsize=(5.2 * len(axes), 4.9))
     colour = names[2] if len(names) > 2 else None
     ref_label = "paper prototype" if study.config == ActuatorConfig.paper_prototype() else "base configuration"
-    for ax, (x, y) in zip(axs[0], axes, strict=True):
+    for k, (ax, (x, y)) in enumerate(zip(axs[0], axes, strict=True)):
         ax.scatter(t[x][~feas], t[y][~feas], s=6, c="0.85", label="infeasible", zorder=1)
         ax.scatter(t[x][feas & ~front], t[y][feas & ~front], s=8, c="0.55", label="feasible", zorder=2)
         sc = ax.scatter(
@@ -881,8 +897,7 @@ def plot_pareto(result: SweepResult, path: str | os.PathLike | None = None, axes
             ax.scatter([ref[x]], [ref[y]], marker="*", s=260, c="tab:red", edgecolors="k", zorder=4, label=ref_label)
         ax.set_xlabel(f"{x} [{units.get(x, '')}] ({obj.get(x, 'not an objective')})")
         ax.set_ylabel(f"{y} [{units.get(y, '')}] ({obj.get(y, 'not an objective')})")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        ax.set_title(f"{'abcdefghijklmnopqrstuvwxyz'[min(k, 25)]}) {y} against {x}", fontsize=9)
         if colour and front.any():
             fig.colorbar(sc, ax=ax, label=f"{colour} [{units.get(colour, '')}]")
     cons = (study.pareto or {}).get("constraints", [])
@@ -891,10 +906,12 @@ def plot_pareto(result: SweepResult, path: str | os.PathLike | None = None, axes
     if len(names) > 2:
         title += f" (a front in {len(names)} objectives, seen in 2-D projections)"
     fig.suptitle("\n".join(textwrap.wrap(title, 150)), fontsize=9)
-    fig.tight_layout()
+    legend(fig)
     if path is not None:
-        fig.savefig(os.fspath(path), dpi=120)
-        plt.close(fig)
+        base, ext = os.path.splitext(os.fspath(path))
+        if ext[1:].lower() not in FORMATS:
+            base, ext = os.fspath(path), ""
+        save_figure(fig, base, fmt or ext[1:].lower() or "png", dpi)
     return fig
 
 
