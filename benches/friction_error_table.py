@@ -1,7 +1,7 @@
 """The error table of docs/dynamics.md ("Friction the integrator resolves"): the simulator against the
 independent tight-tolerance solve of tests/test_dynamics_reference.py (scipy DOP853, rtol = atol =
-1e-12, the drivers' set-points replayed tick by tick), over the stiffness sweep of the issue that
-asked for it: the prototype as configured, Eq. 12 holding the gear at 0, the zero-deflection
+1e-12, the drivers' set-points replayed tick by tick), over a stiffness sweep that exercises the
+friction terms: the prototype as configured, Eq. 12 holding the gear at 0, the zero-deflection
 stiffness swept as a sine from 100 to 400 Nm/rad at 0.5 Hz, a 5 Nm load, Eq. 8's spring.
 
 For each regularisation speed of the motor shafts' Coulomb-like terms (``plant.friction_speed``) and

@@ -19,7 +19,7 @@ deflection stays far from the hard stops, so the options below make the comparis
   both modes use 2.5 Nm s/rad, the value at which the soft loop settles. Nothing else is changed.
 
 Linear comparison: the spring is ``{"linear": k}`` and motor 2 is off (no axial force, so the
-rollers never move: a two-body plant, as in the MuJoCo model the issue describes). Nonlinear
+rollers never move: a two-body plant, as in a MuJoCo model of a series elastic joint). Nonlinear
 comparison: vssea's map spring (the large deflection model) with the stiffness loop on motor 2
 (the rollers held at the stiffness's position by the motor-2 PID): a three-body plant, the spring
 torque and axial force from :meth:`vssea.TorqueMap.lookup`.
